@@ -1,6 +1,15 @@
 """Render the synthetic robot-detection dataset (YOLO format) with `render.py`.
 
-    nice -n 19 python3 make_dataset.py --out runs/dataset --train 2400 --val 200 --test 300
+    nice -n 19 python3 make_dataset.py --out runs/dataset2 --train 2400 --val 150 --test 300
+    nice -n 19 python3 make_dataset.py --out runs/dataset --broad --train 2400 --val 200 --test 300
+
+Two sets. The default is the detector's operating envelope: every robot the camera sees is
+labelled, and a scene in which a robot would be visible but outside the envelope (shorter box
+side < 16 px at this 512-px render, or less than 35 % of it visible) is drawn again, so no
+visible robot is ever an unlabelled "background" example; cameras 0.6-3 m high, robots 1-7 m
+away. `--broad` is the stage-1 pre-training set: anything with >= 80 visible pixels, cameras
+from 0.4 m, robots from 0.5 m, one draw, boxes with a side < 5 px dropped (so some visible
+robots stay unlabelled there).
 
 Every image i of split s is drawn from its own generator seeded with (seed, s, i), so the
 dataset is identical whatever the number of worker processes. Splits use disjoint seeds; `test`
@@ -67,7 +76,7 @@ def _ground_point(rng, k: R.Intrinsics, m: R.Mount, v_min_frac: float = 0.15, mi
     return None
 
 
-def sample_scene(rng: np.random.Generator, seed: int):
+def sample_scene(rng: np.random.Generator, seed: int, broad: bool = False):
     """Draw one random scene: camera, robots, distractors, floor, light, background."""
     width = 512
     height = 282 if rng.random() < 0.8 else 384
@@ -75,13 +84,13 @@ def sample_scene(rng: np.random.Generator, seed: int):
     fx = width / 2 / math.tan(hfov / 2)
     k = R.Intrinsics(fx, fx * rng.uniform(0.98, 1.02), width / 2 + rng.normal(0, 4), height / 2 + rng.normal(0, 4),
                      width, height)
-    m = R.Mount(height_m=rng.uniform(0.4, 3.0), pitch_deg=rng.uniform(8, 65), roll_deg=rng.normal(0, 3))
+    m = R.Mount(height_m=rng.uniform(0.4 if broad else 0.6, 3.0), pitch_deg=rng.uniform(8, 65), roll_deg=rng.normal(0, 3))
 
     r = rng.random()
     n_robots = 0 if r < 0.07 else (1 if r < 0.85 else 2)
     robots = []
     for _ in range(n_robots):
-        g = _ground_point(rng, k, m)
+        g = _ground_point(rng, k, m, min_m=0.5 if broad else 1.0)
         if g is None:
             continue
         if rng.random() < 0.5:
@@ -139,27 +148,53 @@ def _random_object(rng, g, allow_urdf=True):
     return R.SceneObject(shape, float(g[0]), float(g[1]), size, rgba=rgba, yaw_rad=float(rng.uniform(-3.14, 3.14)))
 
 
+# The operating envelope the labels describe. A robot the camera sees is either inside it
+# (labelled) or the scene is drawn again: nothing visible is ever left unlabelled, which would
+# teach the model that a small or mostly hidden robot is background.
+MIN_SIDE_PX = 16  # visible box's shorter side at the 512-px render (8 px at the 256-px input)
+MIN_VISIBLE_FRACTION = 0.35  # of the robot's pixels when rendered alone
+MAX_DRAWS = 20
+
+
+def _inside_envelope(boxes):
+    for b in boxes:
+        if min(b.x1 - b.x0, b.y1 - b.y0) < MIN_SIDE_PX or b.visible_fraction < MIN_VISIBLE_FRACTION:
+            return False
+    return True
+
+
 def render_one(args):
-    split, i, seed, out = args
+    split, i, seed, out, broad = args
     rng = np.random.default_rng([seed, SPLITS[split], i])
-    k, m, robots, objects, floor, light, background = sample_scene(rng, seed)
-    img, boxes = R.render_scene(k, m, robots, objects, floor, light, background, min_visible_px=80, rng=rng)
+    if broad:  # stage 1: anything the camera sees with >= 80 visible pixels, one draw
+        k, m, robots, objects, floor, light, background = sample_scene(rng, seed, broad=True)
+        img, boxes = R.render_scene(k, m, robots, objects, floor, light, background, min_visible_px=80, rng=rng)
+        boxes = [b for b in boxes if min(b.x1 - b.x0, b.y1 - b.y0) >= 5]
+        _draw = 0
+    else:
+        for _draw in range(MAX_DRAWS):
+            k, m, robots, objects, floor, light, background = sample_scene(rng, seed)
+            img, boxes = R.render_scene(k, m, robots, objects, floor, light, background, min_visible_px=1,
+                                        rng=rng, visible_fraction=True)
+            if _inside_envelope(boxes):
+                break
+        else:  # give up on this draw's out-of-envelope robots
+            boxes = [b for b in boxes if min(b.x1 - b.x0, b.y1 - b.y0) >= MIN_SIDE_PX]
     img = degrade(img, rng)
     name = f"{split}_{i:05d}"
     cv2.imwrite(os.path.join(out, "images", split, name + ".jpg"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR),
                 [cv2.IMWRITE_JPEG_QUALITY, 92])
     lines, meta = [], []
     for b in boxes:
-        if min(b.x1 - b.x0, b.y1 - b.y0) < 5:
-            continue
         cls = R.CLASS_NAMES.index(b.class_name)
         cx, cy = (b.x0 + b.x1) / 2 / k.width, (b.y0 + b.y1) / 2 / k.height
         bw, bh = (b.x1 - b.x0) / k.width, (b.y1 - b.y0) / k.height
         lines.append(f"{cls} {cx:.6f} {cy:.6f} {bw:.6f} {bh:.6f}")
-        meta.append({"class": b.class_name, "model": b.model, "box": [b.x0, b.y0, b.x1, b.y1]})
+        meta.append({"class": b.class_name, "model": b.model, "box": [b.x0, b.y0, b.x1, b.y1],
+                     "visible_fraction": round(b.visible_fraction, 3)})
     with open(os.path.join(out, "labels", split, name + ".txt"), "w") as f:
         f.write("\n".join(lines) + ("\n" if lines else ""))
-    return {"image": name, "boxes": meta, "height_m": m.height_m, "pitch_deg": m.pitch_deg}
+    return {"image": name, "boxes": meta, "height_m": m.height_m, "pitch_deg": m.pitch_deg, "draws": _draw + 1}
 
 
 def main():
@@ -171,6 +206,9 @@ def main():
     ap.add_argument("--seed", type=int, default=20261214)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--splits", default="val,train,test")
+    ap.add_argument("--broad", action="store_true",
+                    help="stage-1 set: no envelope (robots down to 80 visible pixels, cameras from 0.4 m, "
+                         "robots from 0.5 m), one draw per image")
     a = ap.parse_args()
     out = os.path.abspath(a.out)
     for split in a.splits.split(","):
@@ -182,7 +220,7 @@ def main():
     for split in a.splits.split(","):
         n = getattr(a, split)
         t0 = time.time()
-        jobs = [(split, i, a.seed, out) for i in range(n)]
+        jobs = [(split, i, a.seed, out, a.broad) for i in range(n)]
         with Pool(a.workers) as pool:
             manifest = []
             for j, rec in enumerate(pool.imap(render_one, jobs, chunksize=8)):

@@ -1,11 +1,22 @@
 #!/usr/bin/env bash
-# Reproduce the shipped detector: render the dataset, train ~1 h on CPU, evaluate, export, install.
+# Reproduce the shipped detector in two stages on CPU (seeds fixed; nothing is downloaded):
+#   1. from random initialisation on the broad set (robots down to a few pixels, any occlusion),
+#   2. fine-tuned on the operating-envelope set (every visible robot labelled, see make_dataset.py),
+# then evaluate on the envelope set's held-out split (and the broad one), export and install.
 # Usage: nohup nice -n 19 bash run_all.sh > runs/run_all.log 2>&1 &
+# HOURS1 / HOURS2 (default 1.0 each) are the wall-clock budgets of the two stages.
 set -euo pipefail
 cd "$(dirname "$0")"
 mkdir -p runs
-HOURS="${HOURS:-1.0}"
 if [ ! -f runs/dataset/test.done ]; then
-  python3 make_dataset.py --out runs/dataset --train "${TRAIN:-2400}" --val "${VAL:-200}" --test "${TEST:-300}"
+  python3 make_dataset.py --broad --out runs/dataset --train "${TRAIN1:-1909}" --val 200 --test 150
 fi
-python3 train.py --data runs/dataset/data.yaml --hours "$HOURS" --install
+if [ ! -f runs/stage1/weights/last.pt ]; then
+  python3 train.py --data runs/dataset/data.yaml --hours "${HOURS1:-1.0}" --name stage1-run
+  mkdir -p runs/stage1 && cp -r runs/train/stage1-run/weights runs/stage1/
+fi
+if [ ! -f runs/dataset2/test.done ]; then
+  python3 make_dataset.py --out runs/dataset2 --train "${TRAIN2:-2400}" --val 150 --test 300
+fi
+python3 train.py --data runs/dataset2/data.yaml --hours "${HOURS2:-1.0}" --name stage2 \
+  --init runs/stage1/weights/last.pt --extra-test runs/dataset/data.yaml --install

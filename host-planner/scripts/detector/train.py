@@ -56,6 +56,10 @@ def main():
     ap.add_argument("--val-each-epoch", action="store_true", help="validate after every epoch (slower)")
     ap.add_argument("--install", action="store_true", help="copy ONNX + metrics into host-planner/models/")
     ap.add_argument("--eval-only", default="", help="skip training; evaluate/export this .pt")
+    ap.add_argument("--init", default="", help="start from this project's own .pt (e.g. stage 1) instead of random")
+    ap.add_argument("--lr0", type=float, default=0.002)
+    ap.add_argument("--extra-test", default="", help="also report the ONNX model on this data.yaml's test split")
+    ap.add_argument("--close-mosaic", type=int, default=3)
     a = ap.parse_args()
 
     import torch
@@ -66,11 +70,12 @@ def main():
     if a.eval_only:
         best = a.eval_only
     else:
-        model = YOLO("yolo11n.yaml")  # architecture only: random init, nothing downloaded
+        # Architecture only (random init, nothing downloaded), or this project's stage-1 weights.
+        model = YOLO(a.init) if a.init else YOLO("yolo11n.yaml")
         kw = dict(data=a.data, imgsz=a.imgsz, epochs=a.epochs, batch=a.batch, device="cpu", workers=2,
-                  project=a.project, name=a.name, exist_ok=True, pretrained=False, amp=False, plots=False,
-                  seed=a.seed, deterministic=True, cache="disk", patience=1000, close_mosaic=3,
-                  optimizer="AdamW", lr0=0.002, warmup_epochs=0.5, nbs=a.batch, cos_lr=False, verbose=True, val=a.val_each_epoch)
+                  project=a.project, name=a.name, exist_ok=True, pretrained=bool(a.init), amp=False, plots=False,
+                  seed=a.seed, deterministic=True, cache="disk", patience=1000, close_mosaic=a.close_mosaic,
+                  optimizer="AdamW", lr0=a.lr0, warmup_epochs=0.5, nbs=a.batch, cos_lr=False, verbose=True, val=a.val_each_epoch)
         if a.hours > 0:
             kw["time"] = a.hours
         model.train(**kw)
@@ -102,8 +107,16 @@ def main():
     m_onnx = YOLO(raw_dst, task="detect").val(data=a.data, split="test", imgsz=a.imgsz, batch=1, device="cpu",
                                               plots=False, project=a.project, name="test_onnx", exist_ok=True)
 
+    extra = None
+    if a.extra_test:
+        m_extra = YOLO(raw_dst, task="detect").val(data=a.extra_test, split="test", imgsz=a.imgsz, batch=1,
+                                                   device="cpu", plots=False, project=a.project,
+                                                   name="extra_test_onnx", exist_ok=True)
+        extra = {"data": os.path.relpath(a.extra_test, HERE), **per_class(m_extra, names)}
+
     report = {
-        "model": "YOLO11n (ultralytics yolo11n.yaml), trained from random initialisation",
+        "model": "YOLO11n (ultralytics yolo11n.yaml), trained from random initialisation"
+                 + (f", then fine-tuned from {os.path.relpath(a.init, HERE)}" if a.init else ""),
         "imgsz": a.imgsz,
         "train_wall_s": round(train_s),
         "epochs_run": _epochs_run(os.path.join(a.project, a.name)),
@@ -112,6 +125,8 @@ def main():
         "test_heldout_pt": per_class(m_test, names),
         "test_heldout_onnx": per_class(m_onnx, names),
     }
+    if extra is not None:
+        report["extra_test_onnx"] = extra
     out_json = os.path.join(a.project, a.name, "metrics.json")
     with open(out_json, "w") as f:
         json.dump(report, f, indent=2)
