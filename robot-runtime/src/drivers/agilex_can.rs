@@ -3,7 +3,8 @@
 //!
 //! Start-up: 0x421 (CAN mode) every [`RETRY_NS`] until 0x211 reports control mode CAN (the base
 //! powers up in standby and ignores 0x111 until then). Then one 0x111 per cycle at
-//! `driver.command_rate_hz` (≥ 50 Hz; the base stops by itself after 500 ms without one).
+//! `driver.command_rate_hz`, at least 55 Hz (the base wants ≥ 50 Hz and stops by itself after
+//! 500 ms without one; the margin absorbs scheduling jitter).
 //! Odometry: the 0x311 odometers (mm, per-side signs from the robot file) integrated as a diff
 //! drive, velocities from 0x221. Faults: 0x211 older than `heartbeat_timeout_s` (heartbeat
 //! lost), vehicle state e-stop / exception, error bits (cleared with 0x441 once a second), bus
@@ -16,17 +17,30 @@ use shared_types::ipc::OdometrySource;
 
 use super::DriverError;
 use super::can_port::CanPort;
-use super::link::CanBus;
+use super::link::{CanBus, CanIdFilter};
 use super::motion::{DiffOdometry, Setpoint, Twist};
 use super::platform::{LinkCounters, OdometrySample, Platform};
 use crate::clock::Clock;
 use crate::codec::CanFrame;
-use crate::codec::agilex::{CLEAR_ALL, MODE_CAN, MODE_STANDBY, Message, VEHICLE_ESTOP, VEHICLE_NORMAL};
+use crate::codec::agilex::{
+    CLEAR_ALL, ID_MOTION_STATE, ID_ODOMETRY, ID_SYSTEM_STATE, MODE_CAN, MODE_STANDBY, Message, VEHICLE_ESTOP, VEHICLE_NORMAL,
+};
 
 /// Start-up retry interval, ns.
 pub const RETRY_NS: u64 = 500_000_000;
 /// Error-clear interval, ns.
 pub const CLEAR_NS: u64 = 1_000_000_000;
+/// The base wants 0x111 at at least this rate, Hz.
+pub const MIN_COMMAND_RATE_HZ: f64 = 50.0;
+/// The driver runs at least this much above [`MIN_COMMAND_RATE_HZ`]: scheduling jitter only
+/// ever makes a cycle late, so a loop aimed exactly at 50 Hz averages just below it.
+pub const RATE_MARGIN: f64 = 1.1;
+
+/// The frames the driver decodes (system state, motion state, odometry): its socket's kernel
+/// receive filter, so other traffic on the bus never reaches the driver.
+pub fn receive_filters() -> Vec<CanIdFilter> {
+    [ID_SYSTEM_STATE, ID_MOTION_STATE, ID_ODOMETRY].into_iter().map(CanIdFilter::exact).collect()
+}
 
 /// The AgileX v2 platform.
 pub struct AgilexPlatform<B: CanBus> {
@@ -60,7 +74,7 @@ impl<B: CanBus> AgilexPlatform<B> {
             odo: DiffOdometry::new(k.track_width_m),
             left_sign: c.odometry_left_sign,
             right_sign: c.odometry_right_sign,
-            period_ns: (1e9 / c.command_rate_hz.max(50.0)) as u64,
+            period_ns: (1e9 / c.command_rate_hz.max(MIN_COMMAND_RATE_HZ * RATE_MARGIN)) as u64,
             heartbeat_timeout_ns: (cfg.safety.heartbeat_timeout_s * 1e9) as u64,
             last_state_ns: None,
             vehicle_state: VEHICLE_NORMAL,

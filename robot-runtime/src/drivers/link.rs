@@ -127,11 +127,33 @@ fn wait_readable(fd: impl AsFd, timeout: Duration) -> std::io::Result<bool> {
 
 // ---------------------------------------------------------------- CAN
 
+/// A receive filter on standard ids: a frame is taken when `id & mask == self.id & mask`
+/// (SocketCAN's `can_filter`, applied in the kernel).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CanIdFilter {
+    /// The id to match (11 bits).
+    pub id: u16,
+    /// Which id bits must match (0x7FF: exactly `id`).
+    pub mask: u16,
+}
+
+impl CanIdFilter {
+    /// Exactly `id`.
+    pub const fn exact(id: u16) -> Self {
+        Self { id, mask: 0x7FF }
+    }
+}
+
 /// A SocketCAN raw socket on an interface (`can0`, `vcan0`), opened lazily and reopened after
 /// errors. Error frames are enabled so bus-off is reported as the link being down.
+///
+/// With receive filters ([`SocketCanBus::with_filters`]) the kernel delivers only the ids the
+/// owner decodes: another node flooding the bus with other ids then costs nothing and cannot
+/// overflow the socket's receive queue (which would drop the feedback that matters).
 pub struct SocketCanBus {
     iface: String,
     sock: Option<socketcan::CanSocket>,
+    filters: Option<Vec<CanIdFilter>>,
 }
 
 impl std::fmt::Debug for SocketCanBus {
@@ -143,7 +165,13 @@ impl std::fmt::Debug for SocketCanBus {
 impl SocketCanBus {
     /// A bus on `iface`; tries to open it now (a failure is retried by [`CanBus::reopen`]).
     pub fn new(iface: &str) -> Self {
-        let mut b = Self { iface: iface.to_string(), sock: None };
+        Self::with_filters(iface, None)
+    }
+
+    /// As [`SocketCanBus::new`], receiving only frames that match one of `filters` (None:
+    /// every frame). The filters are installed again on every reopen.
+    pub fn with_filters(iface: &str, filters: Option<Vec<CanIdFilter>>) -> Self {
+        let mut b = Self { iface: iface.to_string(), sock: None, filters };
         if let Err(e) = b.reopen() {
             tracing::warn!(error = %e, "can: interface not available yet");
         }
@@ -152,7 +180,12 @@ impl SocketCanBus {
 
     /// Opens `iface` now, failing if it does not exist.
     pub fn open(iface: &str) -> Result<Self, LinkError> {
-        let mut b = Self { iface: iface.to_string(), sock: None };
+        Self::open_filtered(iface, None)
+    }
+
+    /// Opens `iface` now with receive filters (see [`SocketCanBus::with_filters`]).
+    pub fn open_filtered(iface: &str, filters: Option<Vec<CanIdFilter>>) -> Result<Self, LinkError> {
+        let mut b = Self { iface: iface.to_string(), sock: None, filters };
         b.reopen()?;
         Ok(b)
     }
@@ -221,6 +254,13 @@ impl CanBus for SocketCanBus {
         let sock = socketcan::CanSocket::open(&self.iface).map_err(|e| LinkError::new(self.iface.clone(), e))?;
         sock.set_nonblocking(true).map_err(|e| LinkError::new(self.iface.clone(), e))?;
         sock.set_error_filter_accept_all().map_err(|e| LinkError::new(self.iface.clone(), e))?;
+        if let Some(filters) = &self.filters {
+            // Standard data frames only: the EFF and RTR flags are in the mask and must be 0.
+            const FLAGS: u32 = socketcan::id::CAN_EFF_FLAG | socketcan::id::CAN_RTR_FLAG;
+            let f: Vec<socketcan::CanFilter> =
+                filters.iter().map(|f| socketcan::CanFilter::new(u32::from(f.id & 0x7FF), u32::from(f.mask & 0x7FF) | FLAGS)).collect();
+            sock.set_filters(&f).map_err(|e| LinkError::new(self.iface.clone(), e))?;
+        }
         self.sock = Some(sock);
         Ok(())
     }

@@ -82,12 +82,12 @@ pub fn run(
     let dry = cfg.driver.dry_run;
     match &cfg.driver.protocol {
         DriverProtocol::OdriveCan(c) => {
-            let bus = link::maybe_dry_can(link::SocketCanBus::new(&c.interface), dry);
+            let bus = link::maybe_dry_can(link::SocketCanBus::with_filters(&c.interface, Some(odrive_can::receive_filters(c))), dry);
             let p = odrive_can::OdriveCanPlatform::new(cfg, bus)?;
             platform::run_platform(cfg, p, ipc, clock, shutdown)
         }
         DriverProtocol::AgilexCan(c) => {
-            let bus = link::maybe_dry_can(link::SocketCanBus::new(&c.interface), dry);
+            let bus = link::maybe_dry_can(link::SocketCanBus::with_filters(&c.interface, Some(agilex_can::receive_filters())), dry);
             let p = agilex_can::AgilexPlatform::new(cfg, bus)?;
             platform::run_platform(cfg, p, ipc, clock, shutdown)
         }

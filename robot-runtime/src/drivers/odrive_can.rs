@@ -16,7 +16,7 @@ use shared_types::ipc::OdometrySource;
 
 use super::DriverError;
 use super::can_port::CanPort;
-use super::link::CanBus;
+use super::link::{CanBus, CanIdFilter};
 use super::motion::{DiffDrive, DiffOdometry, Setpoint};
 use super::platform::{LinkCounters, OdometrySample, Platform};
 use crate::clock::Clock;
@@ -46,6 +46,12 @@ impl Axis {
     fn new(node: NodeId) -> Self {
         Self { node, last_heartbeat_ns: None, axis_error: 0, axis_state: 0, flags_error: false, pos_turns: None, vel_turns_s: 0.0, fresh_estimate: false }
     }
+}
+
+/// Every frame of the two axes' node ids (`node << 5 | any cmd`): the driver's socket's kernel
+/// receive filter, so other traffic on the bus never reaches the driver.
+pub fn receive_filters(c: &hw_config::robot::OdriveCan) -> Vec<CanIdFilter> {
+    [c.left_node_id, c.right_node_id].into_iter().map(|n| CanIdFilter { id: u16::from(n & 0x3F) << 5, mask: 0x7E0 }).collect()
 }
 
 /// The ODrive CAN Simple platform.

@@ -8,8 +8,10 @@ use hw_config::robot::DriverProtocol;
 use super::plant::{DiffDrivePlant, SimControl, TruthLog};
 use crate::clock::Clock;
 use crate::codec::CanFrame;
-use crate::codec::agilex::{MODE_CAN, MODE_STANDBY, Message, VEHICLE_ESTOP, VEHICLE_NORMAL};
-use crate::drivers::link::{CanBus, LinkError};
+use crate::codec::agilex::{
+    ID_CONTROL_MODE, ID_ERROR_CLEAR, ID_MOTION_COMMAND, MODE_CAN, MODE_STANDBY, Message, VEHICLE_ESTOP, VEHICLE_NORMAL,
+};
+use crate::drivers::link::{CanBus, CanIdFilter, LinkError};
 
 /// The base stops after this long without 0x111, s.
 pub const COMMAND_TIMEOUT_S: f64 = 0.5;
@@ -19,6 +21,12 @@ pub const SYSTEM_STATE_S: f64 = 0.1;
 pub const FEEDBACK_S: f64 = 0.02;
 /// Simulated battery, 0.1 V.
 pub const BATTERY_DV: u16 = 262;
+
+/// The frames the base takes (motion command, control mode, error clear): its socket's
+/// receive filter.
+pub fn receive_filters() -> Vec<CanIdFilter> {
+    [ID_MOTION_COMMAND, ID_CONTROL_MODE, ID_ERROR_CLEAR].into_iter().map(CanIdFilter::exact).collect()
+}
 
 /// The simulator.
 pub struct AgilexSim {
@@ -87,7 +95,7 @@ impl AgilexSim {
             if paused {
                 continue;
             }
-            if t_s >= self.next_state_s {
+            if t_s >= self.next_state_s && !ctl.heartbeat_silent() {
                 self.next_state_s = t_s + SYSTEM_STATE_S;
                 self.count = self.count.wrapping_add(1);
                 let m = Message::SystemState {

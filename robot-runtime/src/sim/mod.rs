@@ -17,6 +17,12 @@
 //! dtn-robot sim odrive-serial --link /tmp/dtn-odrive-tty --truth-csv truth.csv
 //! dtn-robot driver --robot robots/ugv-odrive-serial.toml   # with driver.device = that link
 //! ```
+//!
+//! Fault injection from outside (the hardware-in-the-loop suite): `SIGUSR1` toggles the
+//! controller's heartbeats (ODrive 0x001, AgileX 0x211; everything else goes on), `SIGUSR2`
+//! toggles a silent controller (nothing answered, nothing sent). `SIGINT` / `SIGTERM` end the
+//! simulator cleanly (the truth log is flushed). The CAN simulators take only the frames
+//! addressed to them (kernel receive filters), as a controller's hardware filters do.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -131,15 +137,64 @@ fn stop_after(ctl: &Arc<SimControl>, duration_s: Option<f64>) {
     }
 }
 
-/// Runs a simulator until `--duration-s` passes (or the process is killed).
+/// Starts a thread that turns signals into [`SimControl`] changes: SIGUSR1 toggles
+/// `heartbeat_silent`, SIGUSR2 toggles `paused`, SIGINT / SIGTERM set `stop`.
+fn control_signals(ctl: &Arc<SimControl>) -> anyhow::Result<()> {
+    let ctl = Arc::clone(ctl);
+    let rt = tokio::runtime::Builder::new_current_thread().enable_io().build().context("signal runtime")?;
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new().name("sim-signals".into()).spawn(move || {
+        rt.block_on(async move {
+            use tokio::signal::unix::{SignalKind, signal};
+            let kinds = [SignalKind::user_defined1(), SignalKind::user_defined2(), SignalKind::interrupt(), SignalKind::terminate()];
+            let mut sigs = Vec::new();
+            for k in kinds {
+                match signal(k) {
+                    Ok(s) => sigs.push(s),
+                    Err(_) => {
+                        let _ = ready_tx.send(false);
+                        return;
+                    }
+                }
+            }
+            let _ = ready_tx.send(true);
+            let [usr1, usr2, int, term] = &mut sigs[..] else { return };
+            loop {
+                let toggle = |flag: &std::sync::atomic::AtomicBool, what: &str| {
+                    let on = !flag.fetch_xor(true, Ordering::SeqCst);
+                    tracing::info!(on, "sim: {what}");
+                };
+                tokio::select! {
+                    _ = usr1.recv() => toggle(&ctl.heartbeat_silent, "heartbeats silent (SIGUSR1)"),
+                    _ = usr2.recv() => toggle(&ctl.paused, "controller silent (SIGUSR2)"),
+                    _ = int.recv() => break,
+                    _ = term.recv() => break,
+                }
+            }
+            tracing::info!("sim: stopping");
+            ctl.stop.store(true, Ordering::SeqCst);
+        });
+    })?;
+    match ready_rx.recv_timeout(Duration::from_secs(5)) {
+        Ok(true) => Ok(()),
+        _ => anyhow::bail!("cannot install the simulator's signal handlers"),
+    }
+}
+
+/// Runs a simulator until `--duration-s` passes (or SIGINT / SIGTERM).
 pub fn run(cmd: SimCommand) -> anyhow::Result<()> {
     use hw_config::profiles;
     let ctl = SimControl::new();
+    control_signals(&ctl)?;
     let clock = MonotonicClock;
     match cmd {
         SimCommand::OdriveCan { interface, watchdog_s, opts } => {
             let cfg = load_robot(opts.robot.as_deref(), profiles::ROBOT_UGV_ODRIVE, "ugv-odrive.toml")?;
-            let mut bus = SocketCanBus::open(&interface).with_context(|| format!("opening CAN interface {interface}"))?;
+            let filters = match &cfg.driver.protocol {
+                hw_config::robot::DriverProtocol::OdriveCan(c) => Some(crate::drivers::odrive_can::receive_filters(c)),
+                _ => None,
+            };
+            let mut bus = SocketCanBus::open_filtered(&interface, filters).with_context(|| format!("opening CAN interface {interface}"))?;
             let mut log = TruthLog::create(opts.truth_csv.as_deref(), 0.01)?;
             let mut sim = odrive_can::OdriveCanSim::new(&cfg, opts.seed, watchdog(watchdog_s))?;
             stop_after(&ctl, opts.duration_s);
@@ -148,7 +203,8 @@ pub fn run(cmd: SimCommand) -> anyhow::Result<()> {
         }
         SimCommand::AgilexCan { interface, opts } => {
             let cfg = load_robot(opts.robot.as_deref(), profiles::ROBOT_SCOUT_MINI, "scout-mini.toml")?;
-            let mut bus = SocketCanBus::open(&interface).with_context(|| format!("opening CAN interface {interface}"))?;
+            let mut bus = SocketCanBus::open_filtered(&interface, Some(agilex_can::receive_filters()))
+                .with_context(|| format!("opening CAN interface {interface}"))?;
             let mut log = TruthLog::create(opts.truth_csv.as_deref(), 0.01)?;
             let mut sim = agilex_can::AgilexSim::new(&cfg, opts.seed)?;
             stop_after(&ctl, opts.duration_s);
