@@ -109,7 +109,7 @@ fn odrive_serial_sim_serves_the_driver_through_its_symlink_and_logs_truth() {
     let DriverProtocol::OdriveSerial(c) = &mut cfg.driver.protocol else { unreachable!() };
     c.device = link.clone();
     let text = drive(cmd, cfg, &csv, Some(&link));
-    assert!(text.starts_with("t_s,x_m,y_m,yaw_rad,vx_m_s,vy_m_s,yaw_rate_rad_s\n"));
+    assert!(text.starts_with("t_s,x_m,y_m,yaw_rad,vx_m_s,vy_m_s,yaw_rate_rad_s,unix_s\n"));
     let rows = text.lines().count() - 1;
     let x = last_x(&text);
     println!("odrive-serial sim: {rows} truth rows, final x {x:.3} m");

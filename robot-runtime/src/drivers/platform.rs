@@ -195,6 +195,17 @@ impl DriverLoop {
     }
 }
 
+/// The deadline of the cycle after one that was due at `deadline_ns` and started at
+/// `start_ns`: one period after the deadline (a fixed rate, no drift from wake-up latency), but
+/// never more than one period after the cycle's start. A command event wakes the loop early,
+/// and that cycle runs at once; without the cap each early cycle would push the schedule a
+/// period ahead, so the platform would hear from the driver only as often as the follower
+/// publishes (at the follower's overruns, below the protocol's minimum rate: AgileX wants
+/// 0x111 at ≥ 50 Hz). With it, consecutive cycles are at most one period apart.
+pub fn next_deadline_ns(deadline_ns: u64, start_ns: u64, period_ns: u64) -> u64 {
+    deadline_ns.saturating_add(period_ns).min(start_ns.saturating_add(period_ns))
+}
+
 /// Runs `platform` until `shutdown` is set, then shuts it down (see [`Platform::shutdown`]).
 pub fn run_platform<P: Platform>(
     cfg: &RobotConfig,
@@ -208,9 +219,9 @@ pub fn run_platform<P: Platform>(
     tracing::info!(platform = platform.name(), robot = cfg.name.as_str(), period_ms = period / 1_000_000, "driver: running");
     let mut next = clock.now_ns();
     while !shutdown.load(Ordering::SeqCst) {
-        let now = clock.now_ns();
-        lp.cycle(&mut platform, ipc, now);
-        next = next.saturating_add(period);
+        let start = clock.now_ns();
+        lp.cycle(&mut platform, ipc, start);
+        next = next_deadline_ns(next, start, period);
         let now = clock.now_ns();
         if next <= now {
             // Overran: skip the missed cycles rather than bursting.
@@ -223,4 +234,27 @@ pub fn run_platform<P: Platform>(
     platform.shutdown(clock);
     lp.finish(&platform, ipc, clock.now_ns());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::next_deadline_ns;
+
+    #[test]
+    fn schedule_keeps_a_fixed_rate_and_never_leaves_more_than_a_period() {
+        let p = 20;
+        // On time (woken at the deadline, a little late): the next one a period after the deadline.
+        assert_eq!(next_deadline_ns(100, 101, p), 120);
+        // Woken early by a command at 105: the next cycle a period after it, not at 140.
+        assert_eq!(next_deadline_ns(120, 105, p), 125);
+        // Cycles woken early over and over stay at most a period apart.
+        let (mut deadline, mut t) = (0u64, 0u64);
+        for _ in 0..100 {
+            t += 7; // a command every 7 ns wakes the loop
+            deadline = next_deadline_ns(deadline, t, p);
+            assert!(deadline <= t + p);
+        }
+        // Overran (started after the deadline): the caller skips to now.
+        assert_eq!(next_deadline_ns(100, 150, p), 120);
+    }
 }

@@ -104,7 +104,7 @@ impl OdriveCanSim {
                     let _ = bus.send(&CanFrame::from(OdriveFrame { node: self.nodes[i], msg }));
                 }
             }
-            if t_s >= self.next_hb_s {
+            if t_s >= self.next_hb_s && !ctl.heartbeat_silent() {
                 self.next_hb_s = t_s + HEARTBEAT_S;
                 for i in 0..2 {
                     let a = &self.axes[i];

@@ -242,8 +242,9 @@ impl QuadrupedPlant {
     }
 }
 
-/// The true pose as CSV (`t_s,x_m,y_m,yaw_rad,vx_m_s,vy_m_s,yaw_rate_rad_s`), one row per
-/// `every_s` of simulation time, flushed once a second.
+/// The true pose as CSV (`t_s,x_m,y_m,yaw_rad,vx_m_s,vy_m_s,yaw_rate_rad_s,unix_s`), one row
+/// per `every_s` of simulation time, flushed once a second. `unix_s` is the wall clock when the
+/// row was written (µs), so the truth lines up with other logs of the same machine (candump).
 pub struct TruthLog {
     out: Option<std::io::BufWriter<std::fs::File>>,
     every_s: f64,
@@ -257,7 +258,7 @@ impl TruthLog {
         let out = match path {
             Some(p) => {
                 let mut w = std::io::BufWriter::new(std::fs::File::create(p)?);
-                writeln!(w, "t_s,x_m,y_m,yaw_rad,vx_m_s,vy_m_s,yaw_rate_rad_s")?;
+                writeln!(w, "t_s,x_m,y_m,yaw_rad,vx_m_s,vy_m_s,yaw_rate_rad_s,unix_s")?;
                 Some(w)
             }
             None => None,
@@ -272,10 +273,11 @@ impl TruthLog {
             return;
         }
         self.next_t_s = t.t_s + self.every_s;
+        let unix_s = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
         let r = writeln!(
             w,
-            "{:.4},{:.5},{:.5},{:.5},{:.4},{:.4},{:.4}",
-            t.t_s, t.x_m, t.y_m, t.yaw_rad, t.vx_m_s, t.vy_m_s, t.yaw_rate_rad_s
+            "{:.4},{:.5},{:.5},{:.5},{:.4},{:.4},{:.4},{:.6}",
+            t.t_s, t.x_m, t.y_m, t.yaw_rad, t.vx_m_s, t.vy_m_s, t.yaw_rate_rad_s, unix_s
         );
         if r.is_err() || t.t_s - self.last_flush_s >= 1.0 {
             self.last_flush_s = t.t_s;
@@ -304,6 +306,10 @@ pub struct SimControl {
     /// Raise the controller's own fault (ODrive: a motor error on both axes that clearing does
     /// not remove while set; AgileX: emergency stop); the plant stops.
     pub inject_fault: std::sync::atomic::AtomicBool,
+    /// Stop sending heartbeats only (ODrive 0x001, AgileX 0x211 system state) while the
+    /// controller keeps obeying commands and sending feedback: a lost heartbeat as the driver
+    /// must detect it.
+    pub heartbeat_silent: std::sync::atomic::AtomicBool,
     truth: Mutex<Truth>,
 }
 
@@ -336,6 +342,11 @@ impl SimControl {
     /// Whether paused.
     pub fn is_paused(&self) -> bool {
         self.paused.load(std::sync::atomic::Ordering::SeqCst)
+    }
+
+    /// Whether heartbeats are suppressed.
+    pub fn heartbeat_silent(&self) -> bool {
+        self.heartbeat_silent.load(std::sync::atomic::Ordering::SeqCst)
     }
 }
 
