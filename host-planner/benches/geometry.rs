@@ -69,7 +69,7 @@ fn bench(c: &mut Criterion) {
     c.bench_function("homography_ransac_500_30pct", |b| b.iter(|| find_homography_ransac(black_box(&src), black_box(&dst), &cfg).unwrap()));
 
     let plan = PlanFrame::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
-    let body = BodyBox { length_m: 0.6, width_m: 0.45, height_m: 0.3, base_height_m: 0.05 };
+    let body = BodyBox::cuboid(0.6, 0.45, 0.3, 0.05);
     let bbox = body.image_box(&cam, &plan, &GroundPose { x_m: 3.0, y_m: 0.4, yaw_rad: 0.7 }).unwrap();
     c.bench_function("ground_fit", |b| b.iter(|| fit_ground_pose(&cam, &plan, &body, black_box(&bbox), &GroundFitConfig::default()).unwrap()));
 }

@@ -4,10 +4,10 @@
 //! 1280×704, 16 fps, H.264). Prints a table of both pose methods side by side — the paper's
 //! IPPE on the box corners and the ground-constrained fit — and asserts the issue's bounds for
 //! the ground fit: ATE RMSE ≤ 0.05 m with a static camera, ≤ 0.08 m with a moving one, final
-//! position error ≤ 0.05 m. The A1 quadruped does not meet them yet (its feet stand inside the
-//! body box of its robot file, so the bottom of its image box sits ~45 px above the box model's
-//! and the fit places it ~10 cm too far): its rows are held to regression bounds of what the
-//! pipeline achieves today (ATE 0.10 m static, 0.12 m orbit), marked in the table.
+//! position error ≤ 0.05 m, for both robot kinds. The A1's robot file gives its feet's contact
+//! rectangle (`body.footprint_*`, measured on the model, not fitted to these videos): without
+//! it the box model's bottom sits ~30 px below the feet and the fit placed the A1 ~10 cm too far
+//! (ATE 0.080 m static, 0.098 m orbit).
 //!
 //! The boxes come from the renderer's segmentation (`boxes.csv`), so these numbers measure
 //! everything after detection; when the shipped detector model and ONNX Runtime are present,
@@ -103,8 +103,8 @@ fn rendered_videos_meet_the_accuracy_bounds() {
     let cases = [
         ("ugv-static", false, 0.05, 0.05),
         ("ugv-dolly", true, 0.08, 0.05),
-        ("a1-static", false, 0.10, 0.05), // regression bound: the issue asks 0.05
-        ("a1-orbit", true, 0.12, 0.12),   // regression bound: the issue asks 0.08 / 0.05
+        ("a1-static", false, 0.05, 0.05),
+        ("a1-orbit", true, 0.08, 0.05),
     ];
     let mut failures = Vec::new();
     for (name, moving, ate_bound, final_bound) in cases {

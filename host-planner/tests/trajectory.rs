@@ -30,7 +30,7 @@ struct Scenario {
 fn scenario(moving_camera: bool, seed: u64) -> Scenario {
     let camera = Camera::pinhole(1280, 704, 1005.0, 1005.0, 640.0, 352.0);
     let first = PlanFrame::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
-    let body = BodyBox { length_m: 0.61, width_m: 0.42, height_m: 0.25, base_height_m: 0.0 };
+    let body = BodyBox::cuboid(0.61, 0.42, 0.25, 0.0);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = 93;
     let (mut poses, mut truth, mut obs) = (Vec::new(), Vec::new(), Vec::new());

@@ -10,6 +10,10 @@
 //! width_m = 0.45
 //! height_m = 0.30
 //! base_height_m = 0.05             # height of the box's bottom above the ground
+//! # footprint_length_m = 0.37       # optional: the ground contacts' rectangle (a legged
+//! # footprint_width_m = 0.26        #   robot's feet), its centre footprint_offset_x_m ahead
+//! # footprint_offset_x_m = 0.0      #   of the box's; the visible shape is then the hull of
+//! #                                 #   the box's top face and this rectangle
 //!
 //! [kinematics]                     # diff_drive only
 //! wheel_radius_m = 0.085
@@ -103,6 +107,34 @@ pub struct Body {
     pub height_m: f64,
     /// Height of the box's bottom above the ground, m.
     pub base_height_m: f64,
+    /// Ground footprint along x, m: the extent of the rectangle spanned by the robot's ground
+    /// contacts (a legged robot's feet). Optional; when given, the robot's visible shape is
+    /// modelled as the hull of the box's top face and this rectangle on the ground, instead of
+    /// the whole box — for robots whose body does not reach down to its contacts' outline
+    /// (a quadruped's feet stand inside its envelope). Leave it out for a box-like body.
+    #[serde(default)]
+    pub footprint_length_m: Option<f64>,
+    /// Ground footprint along y, m (see `footprint_length_m`; default the body's width when
+    /// only the length is given).
+    #[serde(default)]
+    pub footprint_width_m: Option<f64>,
+    /// How far the footprint's centre lies ahead (+x) of the body box's centre, m (default 0).
+    #[serde(default)]
+    pub footprint_offset_x_m: Option<f64>,
+}
+
+impl Body {
+    /// The ground footprint `(length_m, width_m, offset_x_m)` when the file gives one.
+    pub fn footprint(&self) -> Option<(f64, f64, f64)> {
+        if self.footprint_length_m.is_none() && self.footprint_width_m.is_none() {
+            return None;
+        }
+        Some((
+            self.footprint_length_m.unwrap_or(self.length_m),
+            self.footprint_width_m.unwrap_or(self.width_m),
+            self.footprint_offset_x_m.unwrap_or(0.0),
+        ))
+    }
 }
 
 /// Motor sign for forward motion of a side.
@@ -452,6 +484,19 @@ impl RobotConfig {
         v.above_at_most("body.width_m", b.width_m, 0.0, 10.0);
         v.above_at_most("body.height_m", b.height_m, 0.0, 10.0);
         v.within("body.base_height_m", b.base_height_m, 0.0, 5.0);
+        if let Some(fl) = b.footprint_length_m {
+            v.above_at_most("body.footprint_length_m", fl, 0.0, b.length_m.max(0.0));
+        }
+        if let Some(fw) = b.footprint_width_m {
+            v.above_at_most("body.footprint_width_m", fw, 0.0, b.width_m.max(0.0));
+        }
+        if let Some((fl, _, off)) = b.footprint() {
+            // The footprint lies inside the body box's outline.
+            let room = ((b.length_m - fl) / 2.0).max(0.0);
+            v.within("body.footprint_offset_x_m", off, -room, room);
+        } else if b.footprint_offset_x_m.is_some() {
+            v.fail("body.footprint_offset_x_m", "only together with body.footprint_length_m or footprint_width_m", "an offset alone");
+        }
 
         let l = &raw.limits;
         v.above_at_most("limits.max_linear_m_s", l.max_linear_m_s, 0.0, 10.0);

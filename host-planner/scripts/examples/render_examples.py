@@ -126,7 +126,26 @@ def measure_robot(model: str, length_m):
     return lo, hi
 
 
-def robot_toml(profile: str, name: str, dims, description: str) -> str:
+def measure_footprint(model: str, length_m):
+    """A legged model's ground-contact rectangle at yaw 0: (length, width, offset of its centre
+    ahead of the measured box's centre), from the foot links' centres; None for wheeled models."""
+    s = R._session()
+    uid = R._place_robot(s, R.RobotPose(model, 0.0, 0.0, 0.0, length_m=length_m), 0, None)
+    feet = []
+    for j in range(p.getNumJoints(uid, physicsClientId=s.client)):
+        if "toe" in p.getJointInfo(uid, j, physicsClientId=s.client)[12].decode():
+            a, b = p.getAABB(uid, j, physicsClientId=s.client)
+            feet.append(((a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0))
+    R._hide(s, uid)
+    if not feet:
+        return None
+    lo, hi = measure_robot(model, length_m)
+    f = np.array(feet)
+    return (float(f[:, 0].max() - f[:, 0].min()), float(f[:, 1].max() - f[:, 1].min()),
+            float((f[:, 0].max() + f[:, 0].min()) / 2.0 - (lo[0] + hi[0]) / 2.0))
+
+
+def robot_toml(profile: str, name: str, dims, description: str, footprint=None) -> str:
     src = os.path.join(HERE, "..", "..", "..", "hw-config", "robots", f"{profile}.toml")
     out, section = [], ""
     with open(src) as f:
@@ -141,6 +160,12 @@ def robot_toml(profile: str, name: str, dims, description: str) -> str:
                 line = f'description = "{description}"\n'
             elif section == "[body]" and key in ("length_m", "width_m", "height_m", "base_height_m"):
                 line = f"{key} = {dims[key]:.3f}\n"
+                if key == "base_height_m" and footprint is not None:
+                    line += ("# The feet's contact rectangle, measured on the rendered model (foot-link centres, standing).\n"
+                             f"footprint_length_m = {footprint[0]:.3f}\nfootprint_width_m = {footprint[1]:.3f}\n"
+                             f"footprint_offset_x_m = {footprint[2]:.3f}\n")
+            elif section == "[body]" and key.startswith("footprint_"):
+                continue
             out.append(line)
     head = (f"# Written by host-planner/scripts/examples/render_examples.py from hw-config/robots/{profile}.toml:\n"
             f"# the body box is the measured box of the rendered model; everything else is the shipped profile.\n")
@@ -228,7 +253,8 @@ def render_one(name: str, spec: dict, out_dir: str, index: int) -> None:
         f.write(camera_toml(cam))
     robot_name = f"{name}-{model}"
     with open(os.path.join(folder, "robot.toml"), "w") as f:
-        f.write(robot_toml(profile, robot_name, dims, f"{model} as rendered in examples/{name} ({profile} profile)"))
+        f.write(robot_toml(profile, robot_name, dims, f"{model} as rendered in examples/{name} ({profile} profile)",
+                           measure_footprint(model, length_m)))
     print(f"{name}: {os.path.getsize(os.path.join(folder, 'scene.png')) / 1e3:.0f} kB, robot box {robot_bbox}")
 
 

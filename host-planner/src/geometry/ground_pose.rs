@@ -8,8 +8,10 @@
 //!
 //! The fit is Levenberg–Marquardt over the three unknowns on the four box-edge residuals
 //! (pixels, divided by the detector's σ), from several yaw starts; an optional yaw prior (e.g. the
-//! direction of motion) adds a residual `wrap(yaw − prior)/σ_prior`. The body box is symmetric
-//! under `yaw + π`, so without a prior the yaw is reported in `[−π/2, π/2)`; a bounding box also
+//! direction of motion) adds a residual `wrap(yaw − prior)/σ_prior`. The shape is the body box,
+//! or for a robot with a ground [`Footprint`] (a quadruped's feet) the hull of the box's top face
+//! and the footprint ([`BodyBox`] says why). The body box is symmetric
+//! under `yaw + π` (up to a footprint offset), so without a prior the yaw is reported in `[−π/2, π/2)`; a bounding box also
 //! barely constrains yaw near the symmetric views, which the covariance shows.
 //!
 //! [`ippe_bbox_position`] is the paper's estimator for comparison: IPPE on the four box corners
@@ -84,7 +86,28 @@ impl BoundingBox {
     }
 }
 
-/// The robot's body box, metres.
+/// The rectangle on the ground spanned by a robot's ground contacts (a legged robot's feet),
+/// robot frame, metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Footprint {
+    /// Along robot x, m.
+    pub length_m: f64,
+    /// Along robot y, m.
+    pub width_m: f64,
+    /// Its centre ahead (+x) of the body box's centre, m.
+    pub offset_x_m: f64,
+}
+
+/// The robot's visible shape, metres: its body box, or — with a [`Footprint`] — the hull of the
+/// box's top face and the footprint on the ground.
+///
+/// Why the footprint: a box model puts the bottom edge of the robot's image box at the box's
+/// near-bottom corner. A quadruped's feet stand well inside its envelope (the A1's contact
+/// rectangle is 0.37 × 0.26 m inside a 0.57 × 0.30 m envelope), so its lowest visible point is a
+/// foot, ~30 px higher in the image at 2 m, and a box fit places the robot ~10 cm too far. The
+/// hull of the top face and the contact rectangle has its bottom at the feet and its top at the
+/// body's top, which is what a detector's box spans. The footprint comes from the robot file
+/// (the robot's geometry), not from the videos it is judged on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodyBox {
     /// Along robot x, m.
@@ -95,24 +118,41 @@ pub struct BodyBox {
     pub height_m: f64,
     /// Bottom above the ground, m.
     pub base_height_m: f64,
+    /// The ground contacts' rectangle (`None`: the box's bottom face is the lower outline).
+    pub footprint: Option<Footprint>,
 }
 
 impl From<&hw_config::robot::Body> for BodyBox {
     fn from(b: &hw_config::robot::Body) -> Self {
-        Self { length_m: b.length_m, width_m: b.width_m, height_m: b.height_m, base_height_m: b.base_height_m }
+        Self {
+            length_m: b.length_m,
+            width_m: b.width_m,
+            height_m: b.height_m,
+            base_height_m: b.base_height_m,
+            footprint: b.footprint().map(|(length_m, width_m, offset_x_m)| Footprint { length_m, width_m, offset_x_m }),
+        }
     }
 }
 
 impl BodyBox {
-    /// The eight corners in the plan frame for a robot at `pose`.
+    /// A plain box (no footprint).
+    pub fn cuboid(length_m: f64, width_m: f64, height_m: f64, base_height_m: f64) -> Self {
+        Self { length_m, width_m, height_m, base_height_m, footprint: None }
+    }
+
+    /// The eight vertices of the visible shape in the plan frame for a robot at `pose`: the
+    /// lower outline (the footprint on the ground, else the box's bottom face), then the top face.
     pub fn corners_plan(&self, pose: &GroundPose) -> [Point3<f64>; 8] {
         let (s, c) = pose.yaw_rad.sin_cos();
-        let (hl, hw) = (self.length_m / 2.0, self.width_m / 2.0);
-        let (z0, z1) = (self.base_height_m, self.base_height_m + self.height_m);
+        let top = (self.length_m / 2.0, self.width_m / 2.0, 0.0, self.base_height_m + self.height_m);
+        let bottom = match self.footprint {
+            Some(f) => (f.length_m / 2.0, f.width_m / 2.0, f.offset_x_m, 0.0),
+            None => (self.length_m / 2.0, self.width_m / 2.0, 0.0, self.base_height_m),
+        };
         let mut out = [Point3::origin(); 8];
         let mut i = 0;
-        for z in [z0, z1] {
-            for (px, py) in [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)] {
+        for (hl, hw, off, z) in [bottom, top] {
+            for (px, py) in [(hl + off, hw), (hl + off, -hw), (-hl + off, -hw), (-hl + off, hw)] {
                 out[i] = Point3::new(pose.x_m + c * px - s * py, pose.y_m + s * px + c * py, z);
                 i += 1;
             }
@@ -327,7 +367,7 @@ mod tests {
     fn setup() -> (Camera, PlanFrame, BodyBox) {
         let cam = Camera::pinhole(1280, 704, 1005.0, 1005.0, 640.0, 352.0);
         let plan = PlanFrame::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
-        (cam, plan, BodyBox { length_m: 0.6, width_m: 0.45, height_m: 0.3, base_height_m: 0.05 })
+        (cam, plan, BodyBox::cuboid(0.6, 0.45, 0.3, 0.05))
     }
 
     fn angle_mod_pi(a: f64, b: f64) -> f64 {
@@ -351,6 +391,25 @@ mod tests {
             tested += 1;
         }
         assert_eq!(tested, 100);
+    }
+
+    #[test]
+    fn footprint_shape_is_fitted_exactly_and_a_box_model_is_biased() {
+        let (cam, plan, _) = setup();
+        // An A1-like quadruped: feet inside the envelope, footprint ahead of the box centre.
+        let legged = BodyBox { footprint: Some(Footprint { length_m: 0.37, width_m: 0.26, offset_x_m: 0.04 }), ..BodyBox::cuboid(0.57, 0.30, 0.37, 0.0) };
+        let as_box = BodyBox { footprint: None, ..legged };
+        let truth = GroundPose { x_m: 2.2, y_m: -0.2, yaw_rad: 0.3 };
+        let bbox = legged.image_box(&cam, &plan, &truth).unwrap();
+        let cfg = GroundFitConfig { yaw_prior: Some(YawPrior { yaw_rad: truth.yaw_rad, sigma_rad: 0.05 }), ..GroundFitConfig::default() };
+        let fit = fit_ground_pose(&cam, &plan, &legged, &bbox, &cfg).unwrap();
+        assert!((fit.pose.x_m - truth.x_m).hypot(fit.pose.y_m - truth.y_m) < 1e-9, "{:?}", fit.pose);
+        // The same box fitted with the plain box model lands several cm too far away.
+        let biased = fit_ground_pose(&cam, &plan, &as_box, &bbox, &cfg).unwrap();
+        assert!(biased.pose.x_m - truth.x_m > 0.05, "{:?}", biased.pose);
+        // Without a footprint the lower outline is the box's bottom face.
+        let c = as_box.corners_plan(&truth);
+        assert!(c[..4].iter().all(|p| p.z == 0.0) && c[4..].iter().all(|p| (p.z - 0.37).abs() < 1e-12));
     }
 
     #[test]

@@ -98,11 +98,11 @@ pub struct TrajectoryConfig {
     /// σ of the heading prior of the second pass, rad (`None`: one pass only).
     pub heading_prior_sigma_rad: Option<f64>,
     /// Per-edge σ factors `[left, top, right, bottom]` of a refinement after the ground fit
-    /// (`None`, the default: the ground fit's equal weights). A real robot does not fill its
-    /// body box: a quadruped's feet stand inside its envelope, so the near-bottom corner is
-    /// empty and the bottom edge of its image box sits above the box model's; on the rendered
-    /// A1, `[1, 1, 1, 4]` lowered the ATE from 0.080 m to 0.056 m but raised the final error, and
-    /// on the UGV any fixed weighting was worse than equal weights, so it is off by default.
+    /// (`None`, the default: the ground fit's equal weights). Before robot files had a ground
+    /// footprint (see [`BodyBox`]), `[1, 1, 1, 4]` was tried against the quadruped's feet
+    /// standing inside its box (ATE 0.080 → 0.056 m on the rendered A1, final error worse; on
+    /// the UGV any fixed weighting was worse than equal weights); the footprint model fixes the
+    /// cause (0.016 m), so this stays off by default.
     pub edge_sigma_factors: Option<[f64; 4]>,
 }
 
