@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use clap::{Parser, Subcommand};
 
 use crate::gateway::StartCheck;
+use crate::realtime::{RealtimeMode, RealtimeOptions};
 
 /// The DreamToNav robot runtime.
 #[derive(Debug, Parser)]
@@ -19,6 +20,19 @@ pub struct Cli {
     /// default iox2_].
     #[arg(long, global = true)]
     pub ipc_prefix: Option<String>,
+    /// Real-time scheduling of the follower and driver loops: `try` asks for SCHED_FIFO and
+    /// locked memory and warns when not permitted, `require` refuses to start without them
+    /// (`up` passes it on; the gateway and the supervisor always stay SCHED_OTHER).
+    #[arg(long, global = true, value_enum, default_value_t = RealtimeMode::Off)]
+    pub realtime: RealtimeMode,
+    /// SCHED_FIFO priority of the follower's loop, 1..=98 (the driver runs at one above).
+    #[arg(long, global = true, default_value_t = crate::realtime::DEFAULT_PRIORITY,
+          value_parser = clap::value_parser!(u8).range(1..=98))]
+    pub rt_priority: u8,
+    /// Busy-wait this many microseconds before each follower deadline (0..=2000; costs
+    /// spin / period of one core, hides the wake-up latency of an idle CPU).
+    #[arg(long, global = true, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=2000))]
+    pub spin_us: u32,
     /// The subcommand.
     #[command(subcommand)]
     pub command: Command,
@@ -60,6 +74,27 @@ impl StartCheckArg {
 }
 
 impl Cli {
+    /// The real-time options of the follower and driver.
+    pub fn realtime_options(&self) -> RealtimeOptions {
+        RealtimeOptions {
+            mode: self.realtime,
+            priority: self.rt_priority,
+            spin: std::time::Duration::from_micros(u64::from(self.spin_us)),
+        }
+    }
+
+    /// The real-time flags as the supervisor passes them on to its children.
+    pub fn realtime_args(&self) -> Vec<std::ffi::OsString> {
+        vec![
+            "--realtime".into(),
+            self.realtime.as_arg().into(),
+            "--rt-priority".into(),
+            self.rt_priority.to_string().into(),
+            "--spin-us".into(),
+            self.spin_us.to_string().into(),
+        ]
+    }
+
     /// The IPC settings: flags, else the environment, else the defaults.
     pub fn ipc_settings(&self) -> crate::ipc::IpcSettings {
         let env = crate::ipc::IpcSettings::from_env();
@@ -174,6 +209,19 @@ impl Failure {
                     G::Bind { .. } => fields.push("network.listen".into()),
                     _ => {}
                 }
+            }
+            let realtime = cause.downcast_ref::<crate::realtime::RealtimeError>().or_else(|| {
+                match cause.downcast_ref::<crate::follower::process::FollowerRunError>() {
+                    Some(crate::follower::process::FollowerRunError::Realtime(r)) => Some(r),
+                    _ => None,
+                }
+            });
+            // A refused SCHED_FIFO / mlockall does not go away by restarting: fix the unit.
+            if let Some(crate::realtime::RealtimeError::Scheduler { .. } | crate::realtime::RealtimeError::LockMemory { .. }) =
+                realtime
+            {
+                is_config = true;
+                fields.push("--realtime".into());
             }
             if let Some(de) = cause.downcast_ref::<crate::drivers::DriverError>() {
                 match de {

@@ -15,6 +15,7 @@
 //! * [`sim`] — simulated controllers that speak the same protocols;
 //! * [`ipc`] — the iceoryx2 services (`dtn/…`) and their adapters;
 //! * [`clock`] — the injected time source every algorithm uses;
+//! * [`realtime`] — SCHED_FIFO / locked memory for the control loops and their absolute-deadline wait;
 //! * [`cli`] — the `dtn-robot` command line and its failure summary.
 
 pub mod cli;
@@ -24,5 +25,6 @@ pub mod drivers;
 pub mod follower;
 pub mod gateway;
 pub mod ipc;
+pub mod realtime;
 pub mod sim;
 pub mod supervisor;

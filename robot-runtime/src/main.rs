@@ -110,7 +110,12 @@ fn status(settings: &IpcSettings, watch: bool) -> anyhow::Result<()> {
     }
 }
 
-fn up(config: &Path, start_check: robot_runtime::cli::StartCheckArg, settings: &IpcSettings) -> anyhow::Result<i32> {
+fn up(
+    config: &Path,
+    start_check: robot_runtime::cli::StartCheckArg,
+    settings: &IpcSettings,
+    global_args: Vec<std::ffi::OsString>,
+) -> anyhow::Result<i32> {
     let stop = shutdown_flag()?;
     let exe = std::env::current_exe().context("locating this binary to start the processes")?;
     let opts = supervisor::SupervisorOptions {
@@ -118,7 +123,7 @@ fn up(config: &Path, start_check: robot_runtime::cli::StartCheckArg, settings: &
         config: config.to_path_buf(),
         ipc: settings.clone(),
         gateway_args: vec!["--start-check".into(), start_check.as_arg().into()],
-        global_args: Vec::new(),
+        global_args,
         backoff: supervisor::Backoff::default(),
     };
     let summary = supervisor::run(&opts, &stop)?;
@@ -146,7 +151,7 @@ fn main() -> ExitCode {
         return ExitCode::FAILURE;
     }
     let result: anyhow::Result<i32> = (|| match &cli.command {
-        Command::Up { config, start_check } => up(config, *start_check, &settings),
+        Command::Up { config, start_check } => up(config, *start_check, &settings, cli.realtime_args()),
         Command::Gateway { config, start_check } => {
             let cfg = load(config)?;
             let stop = shutdown_flag()?;
@@ -157,7 +162,7 @@ fn main() -> ExitCode {
         Command::Follower { config } => {
             let cfg = load(config)?;
             let stop = shutdown_flag()?;
-            follower::process::run(&cfg, &settings, &MonotonicClock, &stop)?;
+            follower::process::run_with(&cfg, &settings, &MonotonicClock, &stop, &cli.realtime_options())?;
             Ok(0)
         }
         Command::Driver { config } => {
@@ -165,6 +170,9 @@ fn main() -> ExitCode {
             let stop = shutdown_flag()?;
             let ctx = IpcContext::open("driver", &settings)?;
             let mut ipc = IoxDriverIpc::open(&ctx)?;
+            // One step above the follower: a command wakes the driver even on the follower's CPU.
+            let rt = cli.realtime_options();
+            robot_runtime::realtime::apply_to_current_thread("driver", &rt, rt.priority.saturating_add(1))?;
             robot_runtime::drivers::run(&cfg, &mut ipc, &MonotonicClock, &stop)?;
             tracing::info!(commands = ?ipc.command_counters(), "driver stopped");
             Ok(0)

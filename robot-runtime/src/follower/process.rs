@@ -3,9 +3,13 @@
 //! Each period (the robot file's `follower.rate_hz`, 50–100 Hz): drain `dtn/control` and
 //! `dtn/plan`, take the newest `dtn/odom` and `dtn/pose`, step, publish one `dtn/cmd` (a stop
 //! when idle, so the driver's watchdog sees a live follower) and one `dtn/follower_status`.
-//! The loop sleeps to absolute deadlines, and a plan or control request wakes it early through
-//! the services' event listeners (so a new plan starts within microseconds, not a period).
-//! On shutdown it publishes a final stop.
+//! The loop sleeps to absolute `CLOCK_MONOTONIC` deadlines (a timerfd in the same wait as the
+//! event listeners, see [`crate::realtime`]), so it neither drifts nor rounds its sleep to
+//! epoll's milliseconds; a plan or control request wakes it early (a new plan starts within
+//! microseconds, not a period). Deadlines are kept on the injected clock and translated to the
+//! host's monotonic clock only to sleep, so a simulated clock still drives the schedule.
+//! With [`RealtimeOptions`] the loop thread runs SCHED_FIFO with locked memory and may busy-wait
+//! the last microseconds before each deadline. On shutdown it publishes a final stop.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -15,10 +19,9 @@ use shared_types::ipc::{Control, ControlRequest, FollowerStatus, Odometry, PlanB
 use shared_types::names::PlanId;
 
 use super::{Follower, FollowerParams};
-use crate::clock::Clock;
-use crate::ipc::{Ipc, IpcContext, IpcError, IpcSettings, Topic};
-use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
-use iceoryx2::waitset::WaitSetAttachmentError;
+use crate::clock::{Clock, monotonic_now_ns};
+use crate::ipc::{IpcContext, IpcError, IpcSettings, Topic};
+use crate::realtime::{DeadlineWaiter, RealtimeError, RealtimeOptions, Wake};
 
 /// Loop statistics, reported at exit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -31,10 +34,35 @@ pub struct LoopStats {
     pub commands: u64,
     /// Plans accepted.
     pub plans: u64,
+    /// Time spent busy-waiting before deadlines (`RealtimeOptions::spin`), ns.
+    pub spun_ns: u64,
 }
 
-/// Runs the follower until `stop` is set.
-pub fn run(cfg: &RobotConfig, settings: &IpcSettings, clock: &dyn Clock, stop: &AtomicBool) -> Result<LoopStats, IpcError> {
+/// Why the follower process stopped with an error.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FollowerRunError {
+    /// IPC failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// The real-time set-up was required and refused, or the deadline timer failed.
+    #[error(transparent)]
+    Realtime(#[from] RealtimeError),
+}
+
+/// Runs the follower until `stop` is set (SCHED_OTHER, no spin).
+pub fn run(cfg: &RobotConfig, settings: &IpcSettings, clock: &dyn Clock, stop: &AtomicBool) -> Result<LoopStats, FollowerRunError> {
+    run_with(cfg, settings, clock, stop, &RealtimeOptions::default())
+}
+
+/// Runs the follower until `stop` is set, with the real-time options `rt` applied to the calling
+/// thread (which runs the loop).
+pub fn run_with(
+    cfg: &RobotConfig,
+    settings: &IpcSettings,
+    clock: &dyn Clock,
+    stop: &AtomicBool,
+    rt: &RealtimeOptions,
+) -> Result<LoopStats, FollowerRunError> {
     let ctx = IpcContext::open("follower", settings)?;
     let plans = ctx.subscriber::<PlanBuffer>(Topic::Plan)?;
     let control = ctx.subscriber::<Control>(Topic::Control)?;
@@ -47,17 +75,15 @@ pub fn run(cfg: &RobotConfig, settings: &IpcSettings, clock: &dyn Clock, stop: &
     let period = params.period_ns();
     let mut follower = Follower::new(params);
     let mut stats = LoopStats::default();
-    tracing::info!(rate_hz = params.rate_hz, root = %settings.root, "follower running");
-
-    // A plan or a control request wakes the loop before its deadline.
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(|e| IpcError::Port { port: "waitset", service: "follower".into(), detail: format!("{e:?}") })?;
-    let attach_err =
-        |e: WaitSetAttachmentError| IpcError::Port { port: "waitset", service: "follower".into(), detail: format!("{e:?}") };
-    let _plan_guard = waitset.attach_notification(plans.listener()).map_err(attach_err)?;
-    let _control_guard = waitset.attach_notification(control.listener()).map_err(attach_err)?;
+    // The deadline timer, and a plan or a control request that wakes the loop before it.
+    let waiter = DeadlineWaiter::new(rt.spin)?;
+    let _timer_guard = waiter.attach_timer()?;
+    let _plan_guard = waiter.attach(plans.listener())?;
+    let _control_guard = waiter.attach(control.listener())?;
+    // After the ports exist, so their shared memory is locked too.
+    let realtime = crate::realtime::apply_to_current_thread("follower", rt, rt.priority)?;
+    tracing::info!(rate_hz = params.rate_hz, root = %settings.root, fifo_priority = ?realtime.fifo_priority,
+        memory_locked = realtime.memory_locked, spin_us = rt.spin.as_micros() as u64, "follower running");
 
     let mut next = clock.now_ns() + period;
     while !stop.load(Ordering::Relaxed) {
@@ -110,11 +136,10 @@ pub fn run(cfg: &RobotConfig, settings: &IpcSettings, clock: &dyn Clock, stop: &
             stats.overruns += 1;
             next = now + period;
         } else if now < next {
-            let left = Duration::from_nanos(next - now);
-            if let Err(e) = waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, left) {
-                tracing::warn!(error = ?e, "follower: waitset failed; sleeping instead");
-                crate::ipc::sleep_until_ns(next);
-            }
+            // The deadline on the host's monotonic clock (the same instant when `clock` is it).
+            let host_deadline = monotonic_now_ns().saturating_add(next - now);
+            // Early (a plan or control request): run an extra step, keep the deadline.
+            let _: Wake = waiter.wait_until(host_deadline);
             if clock.now_ns() >= next {
                 next += period;
             }
@@ -122,6 +147,7 @@ pub fn run(cfg: &RobotConfig, settings: &IpcSettings, clock: &dyn Clock, stop: &
             next += period;
         }
     }
+    stats.spun_ns = waiter.spun_ns();
     // Final stop, so the driver does not have to wait for its watchdog.
     cmd_pub.publish(VelocityCommand::stop(0, 0), clock.now_ns())?;
     // A dropped publisher's unread samples may go with it: give the driver a moment to read it.

@@ -35,7 +35,6 @@
 mod driver;
 mod topic;
 
-use std::time::Duration;
 
 use iceoryx2::prelude::*;
 
@@ -347,10 +346,8 @@ impl IpcContext {
     }
 }
 
-/// Sleeps until `deadline_ns` on the monotonic clock (absolute, so a loop does not drift).
+/// Sleeps until `deadline_ns` on the monotonic clock: `clock_nanosleep(TIMER_ABSTIME)`, so a
+/// loop neither drifts nor loses the time between reading the clock and going to sleep.
 pub fn sleep_until_ns(deadline_ns: u64) {
-    let now = crate::clock::monotonic_now_ns();
-    if deadline_ns > now {
-        std::thread::sleep(Duration::from_nanos(deadline_ns - now));
-    }
+    crate::realtime::sleep_until_ns(deadline_ns);
 }
