@@ -1,90 +1,190 @@
-//! follower → driver IPC latency: one process publishes `VelocityCommand`s on `dtn/cmd` at
-//! 1 kHz stamped with CLOCK_MONOTONIC; a second process (this binary re-executed) blocks on the
-//! service's event listener and measures receive time − stamp. Prints p50 / p99 / p99.9 / max.
+//! follower → driver IPC latency, one way, two processes: the parent publishes at 1 kHz,
+//! stamped with CLOCK_MONOTONIC just before sending; the child (this binary re-executed) waits
+//! and measures receive time − stamp. Two peers in the same run, for each real-time mode:
 //!
-//! `cargo bench -p robot-runtime --bench ipc_latency` (env `DTN_BENCH_SAMPLES`, default 10000).
+//! * `iceoryx2 dtn/cmd` — the runtime's own path: `Publisher::publish` (loan, copy, send, notify)
+//!   → the driver's `IoxDriverIpc::wait` + `take_command`, as `dtn-robot driver` runs it;
+//! * `unix datagram` — the same 64-byte command through a plain Unix datagram socket (blocking
+//!   `recv`), the floor the kernel's wake-up path allows.
+//!
+//! Prints p50 / p99 / p99.9 / max next to the goal (p99 ≤ 20 µs) and the load average.
+//! `cargo bench -p robot-runtime --bench ipc_latency`; env `DTN_BENCH_SAMPLES` (default 10000),
+//! `DTN_BENCH_MODES` (default `off,try`: `--realtime` of both processes; the receiver runs one
+//! priority step above the sender, as the driver does above the follower).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // bench code
 
 use std::io::{BufRead, BufReader};
+use std::os::unix::net::UnixDatagram;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use robot_runtime::clock::monotonic_now_ns;
-use robot_runtime::ipc::{IpcContext, IpcSettings, Topic};
+use robot_runtime::drivers::DriverIpc;
+use robot_runtime::ipc::{IoxDriverIpc, IpcContext, IpcSettings, Topic};
+use robot_runtime::realtime::{RealtimeMode, RealtimeOptions, apply_to_current_thread};
 use shared_types::ipc::VelocityCommand;
 
-fn child(root: String, prefix: String, n: usize) {
-    let s = IpcSettings { root, prefix };
-    let ctx = IpcContext::open("bench_driver", &s).unwrap();
-    let sub = ctx.subscriber::<VelocityCommand>(Topic::Cmd).unwrap();
-    println!("READY");
+const GOAL_P99_US: f64 = 20.0;
+
+fn mode_from(s: &str) -> RealtimeMode {
+    match s {
+        "try" => RealtimeMode::Try,
+        "require" => RealtimeMode::Require,
+        _ => RealtimeMode::Off,
+    }
+}
+
+fn rt(mode: RealtimeMode) -> RealtimeOptions {
+    RealtimeOptions { mode, ..Default::default() }
+}
+
+fn child(peer: &str, n: usize, mode: RealtimeMode) {
+    let opts = rt(mode);
     let mut lat = Vec::with_capacity(n);
-    while lat.len() < n {
-        if !sub.wait(Duration::from_secs(5)) {
-            break;
+    let mut skipped = 0u64;
+    if peer == "iox" {
+        let s = IpcSettings { root: std::env::var("DTN_BENCH_ROOT").unwrap(), prefix: std::env::var("DTN_BENCH_PREFIX").unwrap() };
+        let ctx = IpcContext::open("bench_driver", &s).unwrap();
+        let mut ipc = IoxDriverIpc::open(&ctx).unwrap();
+        apply_to_current_thread("bench_driver", &opts, opts.priority + 1).unwrap();
+        println!("READY");
+        let mut idle = 0;
+        while lat.len() < n && idle < 5 {
+            ipc.wait(1_000_000_000);
+            match ipc.take_command() {
+                Some(c) => {
+                    lat.push(monotonic_now_ns().saturating_sub(c.timestamp_ns));
+                    idle = 0;
+                }
+                None => idle += 1,
+            }
         }
-        sub.drain(|c| {
+        let c = ipc.command_counters();
+        skipped = c.superseded + c.lost;
+    } else {
+        let path = std::env::var("DTN_BENCH_SOCK").unwrap();
+        let sock = UnixDatagram::bind(&path).unwrap();
+        sock.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        apply_to_current_thread("bench_driver", &opts, opts.priority + 1).unwrap();
+        println!("READY");
+        let mut buf = [0u8; 64];
+        while lat.len() < n {
+            let Ok(len) = sock.recv(&mut buf) else { break };
             let now = monotonic_now_ns();
-            lat.push(now.saturating_sub(c.timestamp_ns));
-        })
-        .unwrap();
+            assert_eq!(len, 64);
+            lat.push(now.saturating_sub(u64::from_le_bytes(buf[..8].try_into().unwrap())));
+        }
+        let _ = std::fs::remove_file(&path);
     }
     for l in lat {
         println!("{l}");
     }
-    println!("DONE {}", sub.counters().lost);
+    println!("DONE {skipped}");
 }
 
 fn pct(v: &[u64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
     let i = ((v.len() as f64 - 1.0) * p).round() as usize;
     v[i.min(v.len() - 1)] as f64 / 1000.0
 }
 
-fn main() {
-    let n: usize = std::env::var("DTN_BENCH_SAMPLES").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000);
-    if let Ok(root) = std::env::var("DTN_BENCH_CHILD_ROOT") {
-        child(root, std::env::var("DTN_BENCH_CHILD_PREFIX").unwrap(), n);
-        return;
-    }
-    let s = IpcSettings::unique_for_test("lat");
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg").map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" ")).unwrap_or_default()
+}
+
+/// Runs one peer: returns sorted latencies (ns) and the samples the receiver skipped.
+fn run_peer(peer: &str, n: usize, mode: RealtimeMode) -> (Vec<u64>, String) {
+    let s = IpcSettings::unique_for_test(&format!("lat{peer}"));
+    let sock = format!("/tmp/dtn-bench-lat-{}-{peer}.sock", std::process::id());
+    let _ = std::fs::remove_file(&sock);
     let mut c = Command::new(std::env::current_exe().unwrap())
-        .env("DTN_BENCH_CHILD_ROOT", &s.root)
-        .env("DTN_BENCH_CHILD_PREFIX", &s.prefix)
+        .env("DTN_BENCH_CHILD", peer)
+        .env("DTN_BENCH_CHILD_MODE", mode.as_arg())
+        .env("DTN_BENCH_ROOT", &s.root)
+        .env("DTN_BENCH_PREFIX", &s.prefix)
+        .env("DTN_BENCH_SOCK", &sock)
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
     let mut lines = BufReader::new(c.stdout.take().unwrap()).lines();
     assert_eq!(lines.next().unwrap().unwrap(), "READY");
-    let ctx = IpcContext::open("bench_follower", &s).unwrap();
-    let mut publ = ctx.publisher::<VelocityCommand>(Topic::Cmd).unwrap();
-    std::thread::sleep(Duration::from_millis(200));
+    let cmd = VelocityCommand { vx_m_s: 0.1, mode: 1, ..Default::default() };
     let period = 1_000_000u64;
-    let mut next = monotonic_now_ns();
-    for _ in 0..n {
-        next += period;
-        robot_runtime::ipc::sleep_until_ns(next);
-        let cmd = VelocityCommand { vx_m_s: 0.1, mode: 1, ..Default::default() };
-        publ.publish(cmd, monotonic_now_ns()).unwrap();
+    if peer == "iox" {
+        let ctx = IpcContext::open("bench_follower", &s).unwrap();
+        let mut publ = ctx.publisher::<VelocityCommand>(Topic::Cmd).unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+        let mut next = monotonic_now_ns();
+        for _ in 0..n {
+            next += period;
+            robot_runtime::ipc::sleep_until_ns(next);
+            publ.publish(cmd, monotonic_now_ns()).unwrap();
+        }
+    } else {
+        let tx = UnixDatagram::unbound().unwrap();
+        tx.connect(&sock).unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+        let mut buf = [0u8; 64];
+        buf[8..12].copy_from_slice(&cmd.vx_m_s.to_le_bytes());
+        let mut next = monotonic_now_ns();
+        for _ in 0..n {
+            next += period;
+            robot_runtime::ipc::sleep_until_ns(next);
+            buf[..8].copy_from_slice(&monotonic_now_ns().to_le_bytes());
+            tx.send(&buf).unwrap();
+        }
     }
     let mut lat: Vec<u64> = Vec::new();
-    let mut lost = String::new();
+    let mut skipped = String::new();
     for l in lines {
         let l = l.unwrap();
         if let Some(rest) = l.strip_prefix("DONE ") {
-            lost = rest.to_string();
+            skipped = rest.to_string();
             break;
         }
         lat.push(l.parse().unwrap());
     }
     let _ = c.wait();
     lat.sort_unstable();
+    (lat, skipped)
+}
+
+fn main() {
+    let n: usize = std::env::var("DTN_BENCH_SAMPLES").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000);
+    if let Ok(peer) = std::env::var("DTN_BENCH_CHILD") {
+        child(&peer, n, mode_from(&std::env::var("DTN_BENCH_CHILD_MODE").unwrap_or_default()));
+        return;
+    }
+    let modes = std::env::var("DTN_BENCH_MODES").unwrap_or_else(|_| "off,try".into());
+    println!("ipc_latency: follower->driver one way, 2 processes, 1 kHz, n={n} per peer; load average before: {}", loadavg());
     println!(
-        "ipc_latency follower->driver (dtn/cmd, event wake-up, 2 processes, 1 kHz): n={} p50={:.1} us p99={:.1} us p99.9={:.1} us max={:.1} us lost={}",
-        lat.len(),
-        pct(&lat, 0.5),
-        pct(&lat, 0.99),
-        pct(&lat, 0.999),
-        pct(&lat, 1.0),
-        lost
+        "  {:<7} {:<34} {:>8} {:>8} {:>8} {:>9} {:>6}  goal p99 <= {GOAL_P99_US} us",
+        "rt", "peer", "p50 us", "p99 us", "p99.9 us", "max us", "skip"
     );
+    for mode in modes.split(',').map(mode_from) {
+        // The sender is the follower: its thread gets the follower's priority.
+        let opts = rt(mode);
+        let applied = apply_to_current_thread("bench_follower", &opts, opts.priority).unwrap();
+        if mode != RealtimeMode::Off && applied.fifo_priority.is_none() {
+            println!("  (realtime {}: SCHED_FIFO not permitted here; running SCHED_OTHER)", mode.as_arg());
+        }
+        for (peer, label) in [("iox", "iceoryx2 dtn/cmd (driver wait+take)"), ("uds", "unix datagram socket (recv)")] {
+            let (lat, skipped) = run_peer(peer, n, mode);
+            let p99 = pct(&lat, 0.99);
+            println!(
+                "  {:<7} {:<34} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>6}  {}",
+                mode.as_arg(),
+                label,
+                pct(&lat, 0.5),
+                p99,
+                pct(&lat, 0.999),
+                pct(&lat, 1.0),
+                skipped,
+                if peer == "iox" { if p99 <= GOAL_P99_US { "met" } else { "MISSED" } } else { "(peer)" }
+            );
+        }
+    }
+    println!("  load average after: {}", loadavg());
 }
