@@ -276,6 +276,19 @@ mod tests {
     }
 
     #[test]
+    fn realtime_flags_parse_anywhere_and_are_passed_on_by_up() {
+        let cli = Cli::try_parse_from(["dtn-robot", "up", "--config", "r.toml", "--realtime", "try", "--spin-us", "150"]).unwrap();
+        let rt = cli.realtime_options();
+        assert_eq!((rt.mode, rt.priority, rt.spin), (RealtimeMode::Try, 40, std::time::Duration::from_micros(150)));
+        let args: Vec<String> = cli.realtime_args().iter().map(|a| a.to_string_lossy().into_owned()).collect();
+        assert_eq!(args, ["--realtime", "try", "--rt-priority", "40", "--spin-us", "150"]);
+        let child = Cli::try_parse_from(["dtn-robot", "--realtime", "require", "--rt-priority", "60", "follower", "--config", "r.toml"]).unwrap();
+        assert_eq!((child.realtime, child.rt_priority, child.spin_us), (RealtimeMode::Require, 60, 0));
+        assert!(Cli::try_parse_from(["dtn-robot", "follower", "-c", "r", "--rt-priority", "99"]).is_err());
+        assert!(Cli::try_parse_from(["dtn-robot", "follower", "-c", "r", "--spin-us", "5000"]).is_err());
+    }
+
+    #[test]
     fn chain_messages_do_not_repeat_an_embedded_source() {
         let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
         let err = anyhow::Error::new(Embeds { source: io }).context("starting the gateway");

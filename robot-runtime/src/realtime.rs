@@ -231,27 +231,34 @@ impl fmt::Debug for DeadlineWaiter {
 }
 
 impl DeadlineWaiter {
-    /// A waiter that busy-waits the last `spin` before each deadline.
+    /// A waiter (its timer attached) that busy-waits the last `spin` before each deadline.
     pub fn new(spin: Duration) -> Result<Self, RealtimeError> {
         let timer = DeadlineTimer::new()?;
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
             .map_err(|e| RealtimeError::Timer(format!("waitset: {e:?}")))?;
+        let guard = waitset.attach_notification(&timer).map_err(|e| RealtimeError::Timer(format!("attach: {e:?}")))?;
+        // Timer and WaitSet live and die together in `Self`; the guard would only detach the
+        // timer (epoll_ctl DEL), which closing its descriptors does as well.
+        std::mem::forget(guard);
         Ok(Self { timer, waitset, spin_ns: spin.as_nanos() as u64, spun_ns: Cell::new(0), waitset_failures: Cell::new(0) })
     }
 
-    /// Attaches the timer; keep the guard for as long as the waiter is used.
-    pub fn attach_timer(&self) -> Result<WaitSetGuard<'_, '_, Ipc>, RealtimeError> {
-        self.waitset.attach_notification(&self.timer).map_err(|e| RealtimeError::Timer(format!("attach: {e:?}")))
-    }
-
-    /// Attaches something that wakes the wait early (an event listener).
+    /// Attaches something that wakes the wait early (an event listener), for the guard's life.
     pub fn attach<'w, 'a, T: SynchronousMultiplexing + fmt::Debug>(
         &'w self,
         what: &'a T,
     ) -> Result<WaitSetGuard<'w, 'a, Ipc>, RealtimeError> {
         self.waitset.attach_notification(what).map_err(|e| RealtimeError::Timer(format!("attach: {e:?}")))
+    }
+
+    /// Attaches `what` for the rest of the waiter's life, for an owner that holds both (a guard
+    /// would borrow them). Keep `what` alive as long as the waiter: once its descriptor is
+    /// closed the kernel drops it from the wait by itself.
+    pub fn attach_for_life<T: SynchronousMultiplexing + fmt::Debug>(&self, what: &T) -> Result<(), RealtimeError> {
+        std::mem::forget(self.attach(what)?);
+        Ok(())
     }
 
     /// Waits until `deadline_ns` (CLOCK_MONOTONIC) or an attached listener fires. With a spin
@@ -304,7 +311,6 @@ mod tests {
     #[test]
     fn deadline_waiter_wakes_at_an_absolute_deadline_and_spins_the_last_stretch() {
         let w = DeadlineWaiter::new(Duration::from_micros(200)).unwrap();
-        let _g = w.attach_timer().unwrap();
         let mut deadline = monotonic_now_ns() + 2_000_000;
         for _ in 0..5 {
             assert_eq!(w.wait_until(deadline), Wake::Deadline);
@@ -319,7 +325,6 @@ mod tests {
     #[test]
     fn a_past_deadline_returns_at_once_and_sleep_until_does_not_return_early() {
         let w = DeadlineWaiter::new(Duration::ZERO).unwrap();
-        let _g = w.attach_timer().unwrap();
         assert_eq!(w.wait_until(monotonic_now_ns().saturating_sub(1_000)), Wake::Deadline);
         let d = monotonic_now_ns() + 1_000_000;
         sleep_until_ns(d);

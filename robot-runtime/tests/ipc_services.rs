@@ -162,3 +162,41 @@ fn killed_process_resources_are_cleaned_at_next_start() {
 fn unsafe_free_kill(pid: i32) -> bool {
     Command::new("kill").args(["-9", &pid.to_string()]).status().map(|s| s.success()).unwrap_or(false)
 }
+
+#[test]
+fn driver_wait_is_woken_by_a_command_and_otherwise_sleeps_to_its_deadline() {
+    use robot_runtime::clock::monotonic_now_ns;
+    use robot_runtime::drivers::DriverIpc;
+    use robot_runtime::ipc::IoxDriverIpc;
+    let s = IpcSettings::unique_for_test("drvwait");
+    let ctx = IpcContext::open("drvwait", &s).unwrap();
+    let mut ipc = IoxDriverIpc::open(&ctx).unwrap();
+    // No command: the wait lasts until its (absolute) deadline, never less.
+    let t0 = monotonic_now_ns();
+    ipc.wait(20_000_000);
+    assert!(monotonic_now_ns() - t0 >= 20_000_000, "returned before its deadline");
+    assert_eq!(ipc.take_command(), None);
+    let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+    let t = std::thread::spawn({
+        let s = s.clone();
+        move || {
+            let ctx = IpcContext::open("drvwait_pub", &s).unwrap();
+            let mut p = ctx.publisher::<VelocityCommand>(Topic::Cmd).unwrap();
+            std::thread::sleep(Duration::from_millis(50));
+            p.publish(VelocityCommand { vx_m_s: 0.5, mode: 1, ..Default::default() }, 7).unwrap();
+            let _ = done_rx.recv_timeout(Duration::from_secs(60));
+        }
+    });
+    // A command wakes it long before a 60 s timeout.
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(60) {
+        ipc.wait(60_000_000_000);
+        if let Some(c) = ipc.take_command() {
+            assert_eq!((c.vx_m_s, c.timestamp_ns), (0.5, 7));
+            break;
+        }
+    }
+    assert!(start.elapsed() < Duration::from_secs(60), "not woken by the command");
+    done_tx.send(()).unwrap();
+    t.join().unwrap();
+}

@@ -77,7 +77,6 @@ pub fn run_with(
     let mut stats = LoopStats::default();
     // The deadline timer, and a plan or a control request that wakes the loop before it.
     let waiter = DeadlineWaiter::new(rt.spin)?;
-    let _timer_guard = waiter.attach_timer()?;
     let _plan_guard = waiter.attach(plans.listener())?;
     let _control_guard = waiter.attach(control.listener())?;
     // After the ports exist, so their shared memory is locked too.

@@ -2,6 +2,7 @@
 
 use std::time::Duration;
 
+use crate::realtime::DeadlineWaiter;
 use shared_types::ipc::{DriverStatus, Odometry, VelocityCommand};
 
 use super::{IpcContext, IpcError, Publisher, Subscriber, Topic, TopicCounters};
@@ -12,22 +13,35 @@ use crate::drivers::{DriverIpc, DriverIpcError};
 ///
 /// Publications keep the timestamps the driver put in them (the driver stamps with its
 /// injected clock); only the sequence numbers are renumbered per publisher.
+///
+/// [`DriverIpc::wait`] sleeps in a [`DeadlineWaiter`] with the `dtn/cmd` listener attached: the
+/// driver's period ends at an exact absolute deadline (a timerfd, where the listener's own
+/// timed wait rounded its `SO_RCVTIMEO` to scheduler ticks), and a command wakes it through
+/// `epoll_wait`, after which reading the listener costs no blocking/non-blocking `fcntl` flips.
 #[derive(Debug)]
 pub struct IoxDriverIpc {
     cmd: Subscriber<VelocityCommand>,
     odom: Publisher<Odometry>,
     status: Publisher<DriverStatus>,
     receive_errors: u64,
+    // Declared after `cmd`, whose listener it waits on (attached for its whole life).
+    waiter: DeadlineWaiter,
 }
 
 impl IoxDriverIpc {
     /// Opens the three services.
     pub fn open(ctx: &IpcContext) -> Result<Self, IpcError> {
+        let cmd: Subscriber<VelocityCommand> = ctx.subscriber(Topic::Cmd)?;
+        let waiter_err =
+            |e: crate::realtime::RealtimeError| IpcError::Port { port: "waitset", service: cmd.name().to_string(), detail: e.to_string() };
+        let waiter = DeadlineWaiter::new(Duration::ZERO).map_err(waiter_err)?;
+        waiter.attach_for_life(cmd.listener()).map_err(waiter_err)?;
         Ok(Self {
-            cmd: ctx.subscriber(Topic::Cmd)?,
+            cmd,
             odom: ctx.publisher(Topic::Odom)?,
             status: ctx.publisher(Topic::DriverStatus)?,
             receive_errors: 0,
+            waiter,
         })
     }
 
@@ -70,6 +84,6 @@ impl DriverIpc for IoxDriverIpc {
     }
 
     fn wait(&mut self, timeout_ns: u64) {
-        self.cmd.wait(Duration::from_nanos(timeout_ns));
+        let _ = self.waiter.wait_until(monotonic_now_ns().saturating_add(timeout_ns));
     }
 }
