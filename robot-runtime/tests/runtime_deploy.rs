@@ -44,7 +44,9 @@ fn unit_keeps_the_runtime_contract() {
     for line in [
         "Type=notify",
         "User=dreamtonav",
-        "ExecStart=/usr/local/bin/dtn-robot up --config /etc/dreamtonav/robot.toml",
+        "ExecStart=/usr/local/bin/dtn-robot up --config /etc/dreamtonav/robot.toml --realtime try",
+        "LimitRTPRIO=50",
+        "LimitMEMLOCK=infinity",
         "Restart=on-failure",
         "RestartPreventExitStatus=78",
         "KillMode=mixed",
