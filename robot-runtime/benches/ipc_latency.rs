@@ -7,7 +7,9 @@
 //! * `unix datagram` — the same 64-byte command through a plain Unix datagram socket (blocking
 //!   `recv`), the floor the kernel's wake-up path allows.
 //!
-//! Prints p50 / p99 / p99.9 / max next to the goal (p99 ≤ 20 µs) and the load average.
+//! Prints p50 / p99 / p99.9 / max next to the goal (p99 ≤ 20 µs), the receiver's skipped
+//! samples (superseded or lost), the sender's own time in its send call (part of the latency),
+//! and the load average.
 //! `cargo bench -p robot-runtime --bench ipc_latency`; env `DTN_BENCH_SAMPLES` (default 10000),
 //! `DTN_BENCH_MODES` (default `off,try`: `--realtime` of both processes; the receiver runs one
 //! priority step above the sender, as the driver does above the follower).
@@ -94,8 +96,9 @@ fn loadavg() -> String {
     std::fs::read_to_string("/proc/loadavg").map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" ")).unwrap_or_default()
 }
 
-/// Runs one peer: returns sorted latencies (ns) and the samples the receiver skipped.
-fn run_peer(peer: &str, n: usize, mode: RealtimeMode) -> (Vec<u64>, String) {
+/// Runs one peer: returns sorted latencies (ns), the samples the receiver skipped, and the
+/// sorted time the sender spent in its send call (ns; part of the latency).
+fn run_peer(peer: &str, n: usize, mode: RealtimeMode) -> (Vec<u64>, String, Vec<u64>) {
     let s = IpcSettings::unique_for_test(&format!("lat{peer}"));
     let sock = format!("/tmp/dtn-bench-lat-{}-{peer}.sock", std::process::id());
     let _ = std::fs::remove_file(&sock);
@@ -112,6 +115,7 @@ fn run_peer(peer: &str, n: usize, mode: RealtimeMode) -> (Vec<u64>, String) {
     assert_eq!(lines.next().unwrap().unwrap(), "READY");
     let cmd = VelocityCommand { vx_m_s: 0.1, mode: 1, ..Default::default() };
     let period = 1_000_000u64;
+    let mut send = Vec::with_capacity(n);
     if peer == "iox" {
         let ctx = IpcContext::open("bench_follower", &s).unwrap();
         let mut publ = ctx.publisher::<VelocityCommand>(Topic::Cmd).unwrap();
@@ -120,7 +124,9 @@ fn run_peer(peer: &str, n: usize, mode: RealtimeMode) -> (Vec<u64>, String) {
         for _ in 0..n {
             next += period;
             robot_runtime::ipc::sleep_until_ns(next);
-            publ.publish(cmd, monotonic_now_ns()).unwrap();
+            let t0 = monotonic_now_ns();
+            publ.publish(cmd, t0).unwrap();
+            send.push(monotonic_now_ns() - t0);
         }
     } else {
         let tx = UnixDatagram::unbound().unwrap();
@@ -132,8 +138,10 @@ fn run_peer(peer: &str, n: usize, mode: RealtimeMode) -> (Vec<u64>, String) {
         for _ in 0..n {
             next += period;
             robot_runtime::ipc::sleep_until_ns(next);
-            buf[..8].copy_from_slice(&monotonic_now_ns().to_le_bytes());
+            let t0 = monotonic_now_ns();
+            buf[..8].copy_from_slice(&t0.to_le_bytes());
             tx.send(&buf).unwrap();
+            send.push(monotonic_now_ns() - t0);
         }
     }
     let mut lat: Vec<u64> = Vec::new();
@@ -148,7 +156,8 @@ fn run_peer(peer: &str, n: usize, mode: RealtimeMode) -> (Vec<u64>, String) {
     }
     let _ = c.wait();
     lat.sort_unstable();
-    (lat, skipped)
+    send.sort_unstable();
+    (lat, skipped, send)
 }
 
 fn main() {
@@ -160,8 +169,8 @@ fn main() {
     let modes = std::env::var("DTN_BENCH_MODES").unwrap_or_else(|_| "off,try".into());
     println!("ipc_latency: follower->driver one way, 2 processes, 1 kHz, n={n} per peer; load average before: {}", loadavg());
     println!(
-        "  {:<7} {:<34} {:>8} {:>8} {:>8} {:>9} {:>6}  goal p99 <= {GOAL_P99_US} us",
-        "rt", "peer", "p50 us", "p99 us", "p99.9 us", "max us", "skip"
+        "  {:<7} {:<34} {:>8} {:>8} {:>8} {:>9} {:>6} {:>15}  goal p99 <= {GOAL_P99_US} us",
+        "rt", "peer", "p50 us", "p99 us", "p99.9 us", "max us", "skip", "send p50/p99 us"
     );
     for mode in modes.split(',').map(mode_from) {
         // The sender is the follower: its thread gets the follower's priority.
@@ -171,10 +180,10 @@ fn main() {
             println!("  (realtime {}: SCHED_FIFO not permitted here; running SCHED_OTHER)", mode.as_arg());
         }
         for (peer, label) in [("iox", "iceoryx2 dtn/cmd (driver wait+take)"), ("uds", "unix datagram socket (recv)")] {
-            let (lat, skipped) = run_peer(peer, n, mode);
+            let (lat, skipped, send) = run_peer(peer, n, mode);
             let p99 = pct(&lat, 0.99);
             println!(
-                "  {:<7} {:<34} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>6}  {}",
+                "  {:<7} {:<34} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>6} {:>15}  {}",
                 mode.as_arg(),
                 label,
                 pct(&lat, 0.5),
@@ -182,6 +191,7 @@ fn main() {
                 pct(&lat, 0.999),
                 pct(&lat, 1.0),
                 skipped,
+                format!("{:.1}/{:.1}", pct(&send, 0.5), pct(&send, 0.99)),
                 if peer == "iox" { if p99 <= GOAL_P99_US { "met" } else { "MISSED" } } else { "(peer)" }
             );
         }

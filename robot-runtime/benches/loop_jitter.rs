@@ -71,7 +71,6 @@ fn peer_loop(old: bool, settings: IpcSettings, rt: RealtimeOptions, phase: u64, 
         }
     } else {
         let w = DeadlineWaiter::new(Duration::ZERO).unwrap();
-        let _t = w.attach_timer().unwrap();
         let _g = w.attach(control.listener()).unwrap();
         while monotonic_now_ns() < end {
             w.wait_until(next);
