@@ -110,7 +110,7 @@ pub fn detect_corners(img: &GrayImage, cfg: &CornerConfig, allowed: impl Fn(usiz
         for x in b..w.saturating_sub(b) {
             let i = y * w + x;
             let s = score[i];
-            if s < threshold || !allowed(x, y) {
+            if s < threshold {
                 continue;
             }
             // 3×3 local maximum.
@@ -123,7 +123,7 @@ pub fn detect_corners(img: &GrayImage, cfg: &CornerConfig, allowed: impl Fn(usiz
                     }
                 }
             }
-            if is_max {
+            if is_max && allowed(x, y) {
                 candidates.push(Corner { x: x as f32, y: y as f32, score: s });
             }
         }
@@ -180,20 +180,66 @@ impl Default for LkConfig {
     }
 }
 
+/// A point's windows on every pyramid level of the image it was found in: intensities, central-
+/// difference gradients and the inverse-compositional normal matrix. Made once per keyframe point
+/// by [`LkTracker::template`]; tracking the point into any later frame reuses it, so each frame
+/// costs only the windows sampled in that frame.
+#[derive(Debug, Clone)]
+pub struct PointTemplate {
+    /// The point, pixels of the image it was made from.
+    pub p: (f32, f32),
+    /// Per level (finest first): `[intensity, gx, gy]` windows, each `(2r+1)²`, concatenated.
+    data: Vec<f32>,
+    /// Per level `(gxx, gyy, gxy)`, or `None` where the window is textureless.
+    normal: Vec<Option<(f32, f32, f32)>>,
+}
+
 /// A reusable pyramidal Lucas–Kanade tracker.
 #[derive(Debug, Clone)]
 pub struct LkTracker {
     cfg: LkConfig,
-    template: Vec<f32>,
-    gx: Vec<f32>,
-    gy: Vec<f32>,
+    /// `(2r+3)²` samples (the window with a one-pixel ring for the gradients).
+    ring: Vec<f32>,
+    scratch: PointTemplate,
+}
+
+/// Bilinear samples of the `side × side` window whose top-left sample sits at `(x, y)` (pixels,
+/// sub-pixel), written row-major into `out`. All samples share one fractional offset, so the
+/// interior case is four multiply-adds per sample on contiguous rows; a window touching the
+/// border falls back to clamped sampling.
+#[inline]
+fn sample_window(img: &GrayImage, x: f32, y: f32, side: usize, out: &mut [f32]) {
+    let (xf, yf) = (x.floor(), y.floor());
+    let (ax, ay) = (x - xf, y - yf);
+    let (x0, y0) = (xf as isize, yf as isize);
+    let w = img.width;
+    if x0 >= 0 && y0 >= 0 && (x0 as usize) + side < w && (y0 as usize) + side < img.height {
+        let (w00, w01, w10, w11) = ((1.0 - ax) * (1.0 - ay), ax * (1.0 - ay), (1.0 - ax) * ay, ax * ay);
+        let d = &img.data;
+        for (j, row) in out.chunks_exact_mut(side).take(side).enumerate() {
+            let i0 = (y0 as usize + j) * w + x0 as usize;
+            let top = &d[i0..i0 + side + 1];
+            let bot = &d[i0 + w..i0 + w + side + 1];
+            for (i, o) in row.iter_mut().enumerate() {
+                *o = w00 * top[i] + w01 * top[i + 1] + w10 * bot[i] + w11 * bot[i + 1];
+            }
+        }
+        return;
+    }
+    for (j, row) in out.chunks_exact_mut(side).take(side).enumerate() {
+        for (i, o) in row.iter_mut().enumerate() {
+            *o = img.sample(x + i as f32, y + j as f32);
+        }
+    }
 }
 
 impl LkTracker {
     /// A tracker with `cfg`.
     pub fn new(cfg: LkConfig) -> Self {
-        let n = (2 * cfg.window_radius + 1).pow(2);
-        Self { cfg, template: vec![0.0; n], gx: vec![0.0; n], gy: vec![0.0; n] }
+        let side = 2 * cfg.window_radius + 1;
+        let levels = cfg.levels.max(1);
+        let scratch = PointTemplate { p: (0.0, 0.0), data: vec![0.0; 3 * side * side * levels], normal: vec![None; levels] };
+        Self { cfg, ring: vec![0.0; (side + 2) * (side + 2)], scratch }
     }
 
     /// The settings.
@@ -201,57 +247,121 @@ impl LkTracker {
         &self.cfg
     }
 
-    /// Tracks the point `p` of `from` into `to`, starting from the guess `guess` (pixels of `to`).
-    /// `None` when the window is textureless at the finest level or the result leaves the image.
-    pub fn track(&mut self, from: &Pyramid, to: &Pyramid, p: (f32, f32), guess: (f32, f32)) -> Option<(f32, f32)> {
-        let levels = self.cfg.levels.max(1).min(from.levels.len()).min(to.levels.len());
-        let r = self.cfg.window_radius as isize;
-        let top_scale = (1u32 << (levels - 1)) as f32;
-        let mut g = ((guess.0 - p.0) / top_scale, (guess.1 - p.1) / top_scale);
-        let npix = self.template.len() as f32;
-        for l in (0..levels).rev() {
+    fn levels_of(&self, a: &Pyramid, b: &Pyramid) -> usize {
+        self.cfg.levels.max(1).min(a.levels.len()).min(b.levels.len())
+    }
+
+    /// Fills `tpl` with the windows of `p` in `from` on `levels` levels.
+    fn fill_template(cfg: &LkConfig, ring: &mut [f32], from: &Pyramid, p: (f32, f32), levels: usize, tpl: &mut PointTemplate) {
+        let r = cfg.window_radius;
+        let side = 2 * r + 1;
+        let n = side * side;
+        tpl.p = p;
+        tpl.data.resize(3 * n * levels, 0.0);
+        tpl.normal.clear();
+        let npix = n as f32;
+        for l in 0..levels {
             let s = (1u32 << l) as f32;
             let (px, py) = (p.0 / s, p.1 / s);
-            let (a, b) = (&from.levels[l], &to.levels[l]);
+            sample_window(&from.levels[l], px - r as f32 - 1.0, py - r as f32 - 1.0, side + 2, ring);
+            let block = &mut tpl.data[3 * n * l..3 * n * (l + 1)];
+            let (t, rest) = block.split_at_mut(n);
+            let (gx, gy) = rest.split_at_mut(n);
             let (mut gxx, mut gyy, mut gxy) = (0.0f32, 0.0f32, 0.0f32);
-            let mut k = 0;
-            for dy in -r..=r {
-                for dx in -r..=r {
-                    let (x, y) = (px + dx as f32, py + dy as f32);
-                    let t = a.sample(x, y);
-                    let ix = 0.5 * (a.sample(x + 1.0, y) - a.sample(x - 1.0, y));
-                    let iy = 0.5 * (a.sample(x, y + 1.0) - a.sample(x, y - 1.0));
-                    self.template[k] = t;
-                    self.gx[k] = ix;
-                    self.gy[k] = iy;
+            let rs = side + 2;
+            for j in 0..side {
+                for i in 0..side {
+                    let c = (j + 1) * rs + i + 1;
+                    let k = j * side + i;
+                    let ix = 0.5 * (ring[c + 1] - ring[c - 1]);
+                    let iy = 0.5 * (ring[c + rs] - ring[c - rs]);
+                    t[k] = ring[c];
+                    gx[k] = ix;
+                    gy[k] = iy;
                     gxx += ix * ix;
                     gyy += iy * iy;
                     gxy += ix * iy;
-                    k += 1;
                 }
             }
             let det = gxx * gyy - gxy * gxy;
             let min_eig = 0.5 * (gxx + gyy) - (0.25 * (gxx - gyy).powi(2) + gxy * gxy).sqrt();
-            if !(min_eig / npix >= self.cfg.min_eigen) || !(det.abs() > 0.0) {
+            let textured = min_eig / npix >= cfg.min_eigen && det.abs() > 0.0;
+            tpl.normal.push(textured.then_some((gxx, gyy, gxy)));
+        }
+    }
+
+    /// The windows of `p` in `from`, for [`LkTracker::track_template`].
+    pub fn template(&mut self, from: &Pyramid, p: (f32, f32)) -> PointTemplate {
+        let levels = self.cfg.levels.max(1).min(from.levels.len());
+        let mut tpl = PointTemplate { p, data: Vec::new(), normal: Vec::new() };
+        Self::fill_template(&self.cfg, &mut self.ring, from, p, levels, &mut tpl);
+        tpl
+    }
+
+    /// Tracks the point `p` of `from` into `to`, starting from the guess `guess` (pixels of `to`).
+    /// `None` when the window is textureless at the finest level or the result leaves the image.
+    pub fn track(&mut self, from: &Pyramid, to: &Pyramid, p: (f32, f32), guess: (f32, f32)) -> Option<(f32, f32)> {
+        let levels = self.levels_of(from, to);
+        self.track_on(from, to, p, guess, levels)
+    }
+
+    /// [`LkTracker::track`] on the finest level only: a cheap check when the guess is already
+    /// within a pixel or two (the forward–backward test, whose backward guess is the start).
+    pub fn track_finest(&mut self, from: &Pyramid, to: &Pyramid, p: (f32, f32), guess: (f32, f32)) -> Option<(f32, f32)> {
+        self.track_on(from, to, p, guess, 1)
+    }
+
+    fn track_on(&mut self, from: &Pyramid, to: &Pyramid, p: (f32, f32), guess: (f32, f32), levels: usize) -> Option<(f32, f32)> {
+        let mut tpl = std::mem::replace(&mut self.scratch, PointTemplate { p, data: Vec::new(), normal: Vec::new() });
+        Self::fill_template(&self.cfg, &mut self.ring, from, p, levels, &mut tpl);
+        let out = self.track_levels(&tpl, to, guess, levels);
+        self.scratch = tpl;
+        out
+    }
+
+    /// Like [`LkTracker::track`], with the point's windows made earlier by
+    /// [`LkTracker::template`] (from a pyramid with at least as many levels as `to`'s used).
+    pub fn track_template(&mut self, tpl: &PointTemplate, to: &Pyramid, guess: (f32, f32)) -> Option<(f32, f32)> {
+        let levels = self.cfg.levels.max(1).min(tpl.normal.len()).min(to.levels.len());
+        self.track_levels(tpl, to, guess, levels)
+    }
+
+    fn track_levels(&mut self, tpl: &PointTemplate, to: &Pyramid, guess: (f32, f32), levels: usize) -> Option<(f32, f32)> {
+        if levels == 0 || tpl.normal.len() < levels {
+            return None;
+        }
+        let r = self.cfg.window_radius;
+        let side = 2 * r + 1;
+        let n = side * side;
+        let p = tpl.p;
+        let top_scale = (1u32 << (levels - 1)) as f32;
+        let mut g = ((guess.0 - p.0) / top_scale, (guess.1 - p.1) / top_scale);
+        let win = &mut self.ring[..n];
+        for l in (0..levels).rev() {
+            let s = (1u32 << l) as f32;
+            let (px, py) = (p.0 / s, p.1 / s);
+            let b = &to.levels[l];
+            let Some((gxx, gyy, gxy)) = tpl.normal[l] else {
                 if l == 0 {
                     return None;
                 }
                 // Too coarse to see texture here: pass the guess down unchanged.
                 g = (2.0 * g.0, 2.0 * g.1);
                 continue;
-            }
+            };
+            let det = gxx * gyy - gxy * gxy;
+            let block = &tpl.data[3 * n * l..3 * n * (l + 1)];
+            let (t, rest) = block.split_at(n);
+            let (gx, gy) = rest.split_at(n);
             let mut nu = (0.0f32, 0.0f32);
             for _ in 0..self.cfg.max_iterations {
-                let (mut bx, mut by) = (0.0f32, 0.0f32);
                 let (ox, oy) = (px + g.0 + nu.0, py + g.1 + nu.1);
-                let mut k = 0;
-                for dy in -r..=r {
-                    for dx in -r..=r {
-                        let diff = self.template[k] - b.sample(ox + dx as f32, oy + dy as f32);
-                        bx += diff * self.gx[k];
-                        by += diff * self.gy[k];
-                        k += 1;
-                    }
+                sample_window(b, ox - r as f32, oy - r as f32, side, win);
+                let (mut bx, mut by) = (0.0f32, 0.0f32);
+                for k in 0..n {
+                    let diff = t[k] - win[k];
+                    bx += diff * gx[k];
+                    by += diff * gy[k];
                 }
                 let ex = (gyy * bx - gxy * by) / det;
                 let ey = (gxx * by - gxy * bx) / det;

@@ -23,14 +23,23 @@ impl GrayImage {
 
     /// BT.601 luma of an 8-bit RGB buffer (`width * height * 3` bytes; `None` if the size is wrong).
     pub fn from_rgb(width: usize, height: usize, rgb: &[u8]) -> Option<Self> {
+        let mut g = Self { width: 0, height: 0, data: Vec::new() };
+        g.set_from_rgb(width, height, rgb).then_some(g)
+    }
+
+    /// [`GrayImage::from_rgb`] into this image's buffer (no allocation when the size is
+    /// unchanged); `false` (and unchanged) if the size is wrong.
+    pub fn set_from_rgb(&mut self, width: usize, height: usize, rgb: &[u8]) -> bool {
         if rgb.len() != width * height * 3 || width == 0 || height == 0 {
-            return None;
+            return false;
         }
-        let data = rgb
-            .chunks_exact(3)
-            .map(|c| 0.299 * f32::from(c[0]) + 0.587 * f32::from(c[1]) + 0.114 * f32::from(c[2]))
-            .collect();
-        Some(Self { width, height, data })
+        self.width = width;
+        self.height = height;
+        self.data.resize(width * height, 0.0);
+        for (o, c) in self.data.iter_mut().zip(rgb.chunks_exact(3)) {
+            *o = 0.299 * f32::from(c[0]) + 0.587 * f32::from(c[1]) + 0.114 * f32::from(c[2]);
+        }
+        true
     }
 
     /// The intensity at integer coordinates, clamped to the border.
@@ -68,34 +77,48 @@ impl GrayImage {
     /// Blurs with the binomial kernel `[1 4 6 4 1]/16` and keeps every second pixel (half size,
     /// rounded up). A pixel `(x, y)` of the result sits at `(2x, 2y)` of this image.
     pub fn pyr_down(&self) -> Self {
+        let mut out = Self { width: 0, height: 0, data: Vec::new() };
+        self.pyr_down_into(&mut out, &mut Vec::new());
+        out
+    }
+
+    /// [`GrayImage::pyr_down`] into `out`, with `tmp` as the scratch row buffer (both reused:
+    /// no allocation when the sizes are unchanged).
+    pub fn pyr_down_into(&self, out_img: &mut Self, tmp: &mut Vec<f32>) {
         const K: [f32; 5] = [1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0];
         let (w, h) = (self.width, self.height);
         let (nw, nh) = (w.div_ceil(2), h.div_ceil(2));
         // Horizontal pass on the rows we keep only at even columns.
-        let mut tmp = vec![0.0f32; nw * h];
+        tmp.resize(nw * h, 0.0);
         for y in 0..h {
-            for nx in 0..nw {
-                let x = (2 * nx) as isize;
-                let mut s = 0.0;
-                for (k, wk) in K.iter().enumerate() {
-                    s += wk * self.at(x + k as isize - 2, y as isize);
-                }
-                tmp[y * nw + nx] = s;
+            let row = &self.data[y * w..(y + 1) * w];
+            let out_row = &mut tmp[y * nw..(y + 1) * nw];
+            for (nx, o) in out_row.iter_mut().enumerate() {
+                let x = 2 * nx;
+                *o = if x >= 2 && x + 2 < w {
+                    // Interior: no clamping (the same sum, in the same order).
+                    K[0] * row[x - 2] + K[1] * row[x - 1] + K[2] * row[x] + K[3] * row[x + 1] + K[4] * row[x + 2]
+                } else {
+                    let mut s = 0.0;
+                    for (k, wk) in K.iter().enumerate() {
+                        s += wk * self.at(x as isize + k as isize - 2, y as isize);
+                    }
+                    s
+                };
             }
         }
-        let mut out = vec![0.0f32; nw * nh];
+        out_img.width = nw;
+        out_img.height = nh;
+        out_img.data.resize(nw * nh, 0.0);
+        let out = &mut out_img.data;
         for ny in 0..nh {
             let y = (2 * ny) as isize;
-            for nx in 0..nw {
-                let mut s = 0.0;
-                for (k, wk) in K.iter().enumerate() {
-                    let yy = (y + k as isize - 2).clamp(0, h as isize - 1) as usize;
-                    s += wk * tmp[yy * nw + nx];
-                }
-                out[ny * nw + nx] = s;
+            let rows: [usize; 5] = std::array::from_fn(|k| (y + k as isize - 2).clamp(0, h as isize - 1) as usize * nw);
+            let out_row = &mut out[ny * nw..(ny + 1) * nw];
+            for (nx, o) in out_row.iter_mut().enumerate() {
+                *o = K[0] * tmp[rows[0] + nx] + K[1] * tmp[rows[1] + nx] + K[2] * tmp[rows[2] + nx] + K[3] * tmp[rows[3] + nx] + K[4] * tmp[rows[4] + nx];
             }
         }
-        Self { width: nw, height: nh, data: out }
     }
 }
 
@@ -120,6 +143,32 @@ impl Pyramid {
             out.push(next);
         }
         Self { levels: out }
+    }
+
+    /// Rebuilds this pyramid in place from an RGB frame (the buffers of a pyramid that is no
+    /// longer needed are reused: no allocation per frame); `false` if the size is wrong.
+    pub fn set_from_rgb(&mut self, width: usize, height: usize, rgb: &[u8], levels: usize, min_size: usize, tmp: &mut Vec<f32>) -> bool {
+        if self.levels.is_empty() {
+            self.levels.push(GrayImage::zeros(0, 0));
+        }
+        if !self.levels[0].set_from_rgb(width, height, rgb) {
+            return false;
+        }
+        let mut n = 1;
+        while n < levels.max(1) {
+            let (w, h) = (self.levels[n - 1].width, self.levels[n - 1].height);
+            if w / 2 < min_size || h / 2 < min_size {
+                break;
+            }
+            if self.levels.len() <= n {
+                self.levels.push(GrayImage::zeros(0, 0));
+            }
+            let (done, rest) = self.levels.split_at_mut(n);
+            done[n - 1].pyr_down_into(&mut rest[0], tmp);
+            n += 1;
+        }
+        self.levels.truncate(n);
+        true
     }
 
     /// The full-resolution image.

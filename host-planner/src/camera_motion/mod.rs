@@ -13,12 +13,15 @@
 //! monocular SLAM cannot know. Per frame:
 //!
 //! 1. grayscale + pyramid ([`image`]);
-//! 2. on a **keyframe**, Shi–Tomasi corners ([`features::detect_corners`]) on the ground (pixels
+//! 2. on a **keyframe**, Shi–Tomasi corners ([`features::detect_corners`], on the half-resolution
+//!    level) on the ground (pixels
 //!    whose ray meets the ground within [`CameraMotionConfig::max_ground_range_m`]), away from the
 //!    robot's box; each gets its ground point `(x, y)` in the plan frame through the keyframe's
 //!    pose;
 //! 3. on every other frame, pyramidal Lucas–Kanade from the keyframe's image (guess: the last
-//!    frame's position) with a forward–backward check; points inside the robot's box are dropped;
+//!    frame's position; each point's keyframe windows are made once, so a frame costs only its
+//!    own samples) with a forward–backward check on the finest level; points inside the robot's
+//!    box are dropped;
 //! 4. RANSAC ground homography keyframe → frame ([`crate::geometry::find_homography_ransac`], in
 //!    undistorted pixels), composed with the keyframe's `H_pixel_from_plan`, decomposed into a
 //!    metric pose ([`decompose`]) and refined on the inliers' reprojection error;
@@ -48,7 +51,7 @@ use crate::geometry::plan_frame::PlanFrame;
 use crate::geometry::ransac::RansacConfig;
 
 use self::decompose::{ground_homography, pose_from_ground_homography, refine_pose, reprojection_rms};
-use self::features::{detect_corners, CornerConfig, LkConfig, LkTracker};
+use self::features::{detect_corners, CornerConfig, LkConfig, LkTracker, PointTemplate};
 use self::image::{GrayImage, Pyramid};
 
 /// Errors of the camera-motion stage.
@@ -75,6 +78,10 @@ pub enum CameraMotionError {
 pub struct CameraMotionConfig {
     /// Corner detection on keyframes.
     pub corners: CornerConfig,
+    /// Pyramid level the keyframe corners are detected on (0 = full resolution; 1 = half, four
+    /// times cheaper; tracking is on the full pyramid either way). Their spacing and border in
+    /// [`CameraMotionConfig::corners`] are full-resolution pixels.
+    pub corner_level: usize,
     /// Lucas–Kanade tracking.
     pub lk: LkConfig,
     /// Largest forward–backward tracking disagreement kept, px (`None`: no check).
@@ -101,6 +108,7 @@ impl Default for CameraMotionConfig {
     fn default() -> Self {
         Self {
             corners: CornerConfig::default(),
+            corner_level: 1,
             lk: LkConfig::default(),
             forward_backward_px: Some(0.7),
             ransac_threshold_px: 1.5,
@@ -176,6 +184,8 @@ struct Keyframe {
     ground: Vec<Point2<f64>>,
     /// Last tracked position per point, `None` once lost.
     last: Vec<Option<(f32, f32)>>,
+    /// Each point's windows on every level (made once; every frame tracks from them).
+    templates: Vec<PointTemplate>,
 }
 
 /// The streaming estimator: feed frames in order with [`CameraMotionEstimator::push_rgb`].
@@ -189,6 +199,9 @@ pub struct CameraMotionEstimator {
     previous: Option<CameraPoseEstimate>,
     next_frame: usize,
     unobservable: bool,
+    /// Image buffers to reuse for the next frame.
+    spare: Option<Pyramid>,
+    pyr_tmp: Vec<f32>,
 }
 
 impl CameraMotionEstimator {
@@ -204,6 +217,8 @@ impl CameraMotionEstimator {
             previous: None,
             next_frame: 0,
             unobservable: false,
+            spare: None,
+            pyr_tmp: Vec::new(),
         }
     }
 
@@ -221,8 +236,14 @@ impl CameraMotionEstimator {
         if width != self.camera.width_px as usize || height != self.camera.height_px as usize {
             return Err(size_error);
         }
-        let gray = GrayImage::from_rgb(width, height, rgb).ok_or(size_error)?;
-        self.push_gray(gray, masks)
+        // The buffers of a pyramid no longer needed (the last non-key frame, or the keyframe
+        // before the current one) are refilled: no per-frame allocation of image memory.
+        let mut pyramid = self.spare.take().unwrap_or(Pyramid { levels: Vec::new() });
+        let min_size = 2 * self.cfg.lk.window_radius + 2;
+        if !pyramid.set_from_rgb(width, height, rgb, self.cfg.lk.levels, min_size, &mut self.pyr_tmp) {
+            return Err(size_error);
+        }
+        Ok(self.push_pyramid(pyramid, masks))
     }
 
     /// Processes the next frame given as grayscale.
@@ -237,9 +258,14 @@ impl CameraMotionEstimator {
                 expected_height: self.camera.height_px,
             });
         }
-        self.next_frame += 1;
         let min_size = 2 * self.cfg.lk.window_radius + 2;
         let pyramid = Pyramid::new(gray, self.cfg.lk.levels, min_size);
+        Ok(self.push_pyramid(pyramid, masks))
+    }
+
+    fn push_pyramid(&mut self, pyramid: Pyramid, masks: &[BoundingBox]) -> CameraPoseEstimate {
+        let frame = self.next_frame;
+        self.next_frame += 1;
         let est = match (self.previous, self.keyframe.is_some()) {
             (None, _) => {
                 let pose = self.first.camera_from_plan;
@@ -267,7 +293,7 @@ impl CameraMotionEstimator {
             (Some(prev), true) => self.track(frame, pyramid, prev, masks),
         };
         self.previous = Some(est);
-        Ok(est)
+        est
     }
 
     fn track(&mut self, frame: usize, pyramid: Pyramid, prev: CameraPoseEstimate, masks: &[BoundingBox]) -> CameraPoseEstimate {
@@ -282,12 +308,15 @@ impl CameraMotionEstimator {
         for i in 0..kf.points.len() {
             let Some(guess) = kf.last[i] else { continue };
             let p = kf.points[i];
-            let Some(fwd) = self.tracker.track(&kf.pyramid, &pyramid, p, guess) else {
+            let Some(fwd) = self.tracker.track_template(&kf.templates[i], &pyramid, guess) else {
                 kf.last[i] = None;
                 continue;
             };
             if let Some(fb) = self.cfg.forward_backward_px {
-                match self.tracker.track(&pyramid, &kf.pyramid, fwd, p) {
+                // Backward on the finest level from the start itself: if the frame's window at
+                // `fwd` is the keyframe's at `p`, it stays there (a coarse-to-fine search from
+                // the known answer would add nothing but cost).
+                match self.tracker.track_finest(&pyramid, &kf.pyramid, fwd, p) {
                     Some(back) if (back.0 - p.0).hypot(back.1 - p.1) <= fb => {}
                     _ => {
                         kf.last[i] = None;
@@ -364,6 +393,8 @@ impl CameraMotionEstimator {
         let age = frame - kf_index;
         if (inliers as f64) < self.cfg.reanchor_ratio * kf_count as f64 || age >= self.cfg.max_keyframe_age {
             est.is_keyframe = self.make_keyframe(frame, pyramid, pose, masks);
+        } else {
+            self.spare = Some(pyramid);
         }
         est
     }
@@ -388,16 +419,24 @@ impl CameraMotionEstimator {
             Some(Point2::new(g.x, g.y))
         };
         let margin = self.cfg.robot_margin_px;
+        let level = self.cfg.corner_level.min(pyramid.levels.len().saturating_sub(1));
+        let scale = (1u32 << level) as f32;
         let allowed = |x: usize, y: usize| {
-            let (xf, yf) = (x as f64, y as f64);
+            let (xf, yf) = (x as f64 * f64::from(scale), y as f64 * f64::from(scale));
             if masks.iter().any(|b| xf >= b.u_min_px - margin && xf <= b.u_max_px + margin && yf >= b.v_min_px - margin && yf <= b.v_max_px + margin) {
                 return false;
             }
             ground_of(xf, yf).is_some()
         };
-        let corners = detect_corners(pyramid.base(), &self.cfg.corners, allowed);
+        let ccfg = CornerConfig {
+            min_distance_px: self.cfg.corners.min_distance_px / scale,
+            border_px: (self.cfg.corners.border_px as f32 / scale).ceil() as usize,
+            ..self.cfg.corners
+        };
+        let corners = detect_corners(&pyramid.levels[level], &ccfg, allowed);
         let (mut points, mut undistorted, mut ground) = (Vec::new(), Vec::new(), Vec::new());
         for c in corners {
+            let c = features::Corner { x: c.x * scale, y: c.y * scale, score: c.score };
             let (x, y) = (f64::from(c.x), f64::from(c.y));
             let (Some(g), Ok(u)) = (ground_of(x, y), self.camera.undistort_pixel(&Point2::new(x, y))) else { continue };
             points.push((c.x, c.y));
@@ -405,11 +444,15 @@ impl CameraMotionEstimator {
             ground.push(g);
         }
         if points.len() < self.cfg.min_inliers.max(4) {
-            self.keyframe = None;
+            self.spare = self.keyframe.take().map(|k| k.pyramid).or(Some(pyramid));
             return false;
         }
+        if let Some(old) = self.keyframe.take() {
+            self.spare = Some(old.pyramid);
+        }
         let last = points.iter().map(|&p| Some(p)).collect();
-        self.keyframe = Some(Keyframe { index, pyramid, camera_from_plan, points, undistorted, ground, last });
+        let templates = points.iter().map(|&p| self.tracker.template(&pyramid, p)).collect();
+        self.keyframe = Some(Keyframe { index, pyramid, camera_from_plan, points, undistorted, ground, last, templates });
         true
     }
 }

@@ -61,6 +61,9 @@ pub mod exit_code {
     pub const BACKEND_FAILED: u8 = 6;
     /// The output folder could not be written.
     pub const OUTPUT_FAILED: u8 = 7;
+    /// `demo --execute`: the simulated robot did not reach the goal, or the runtime could not
+    /// be run (`dtn-robot` missing, a child process failed).
+    pub const EXECUTION_FAILED: u8 = 8;
     /// Cancelled (Ctrl-C).
     pub const CANCELLED: u8 = 130;
 }
@@ -304,6 +307,9 @@ pub fn extract(req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError>
         None => None,
     };
     let mut boxes_file = None;
+    timer.add("probe", t);
+    // Loading the model and making the ONNX Runtime session is detection's own cost.
+    let t = Instant::now();
     let mut detector = match &req.detections {
         DetectionSource::Model(cfg) => {
             let mut cfg = cfg.clone();
@@ -315,14 +321,16 @@ pub fn extract(req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError>
             None
         }
     };
+    timer.add("detector_load", t);
     // Pass 1: decode, detect, camera motion.
+    let t = Instant::now();
     let mut reader = video::open(req.video)?;
     let total = info.frame_count;
     let mut motion = CameraMotionEstimator::new(&camera, &first, req.camera_motion);
     let mut per_frame: Vec<Vec<Detection>> = Vec::new();
     let mut poses: Vec<CameraPoseEstimate> = Vec::new();
     let mut first_rgb: Option<Vec<u8>> = None;
-    timer.add("probe", t);
+    timer.add("decode", t);
     loop {
         if req.cancel.is_cancelled() {
             return Err(PipelineError::Cancelled);
@@ -458,14 +466,22 @@ pub fn extract(req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError>
         let t = Instant::now();
         if video::ffmpeg_available() {
             let mut writer = VideoWriter::create(staging.path("annotated.mp4"), w, h, &WriterOptions { fps, ..WriterOptions::default() })?;
-            for (k, frame) in video::open(req.video)?.enumerate() {
+            timer.add("annotate_encode", t);
+            let mut reader = video::open(req.video)?;
+            for k in 0.. {
                 if req.cancel.is_cancelled() {
                     return Err(PipelineError::Cancelled);
                 }
+                // The video is decoded a second time here rather than kept from pass 1 (that
+                // would hold every frame in memory); the decode is timed on its own.
+                let t = Instant::now();
+                let Some(frame) = reader.next() else { break };
                 let mut frame = frame?;
+                timer.add("annotate_decode", t);
                 if k >= n {
                     break;
                 }
+                let t = Instant::now();
                 let mut c = Canvas { width: frame.width, height: frame.height, data: &mut frame.data };
                 if let Some(o) = observations.get(k)
                     && let Some(b) = o.bbox
@@ -478,15 +494,20 @@ pub fn extract(req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError>
                 if let Some((u, v)) = pixel_in_frame(&camera, &poses[k], traj_xy[k].0, traj_xy[k].1) {
                     c.disc(u, v, 6.0, [230, 30, 30]);
                 }
+                timer.add("annotate_draw", t);
+                let t = Instant::now();
                 writer.write(&frame)?;
+                timer.add("annotate_encode", t);
                 (req.progress)("annotated video", k as u64 + 1, n as u64);
             }
+            let t = Instant::now();
             writer.finish()?;
+            timer.add("annotate_encode", t);
             annotated = true;
         } else {
             annotate_note = Some("annotated.mp4 not written: ffmpeg is not installed (apt-get install ffmpeg)");
+            timer.add("annotate_encode", t);
         }
-        timer.add("annotated_video", t);
     }
     // report.json and the plan, last.
     let motion_summary = summarize(&poses);
