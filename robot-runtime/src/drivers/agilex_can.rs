@@ -3,7 +3,7 @@
 //!
 //! Start-up: 0x421 (CAN mode) every [`RETRY_NS`] until 0x211 reports control mode CAN (the base
 //! powers up in standby and ignores 0x111 until then). Then one 0x111 per cycle at
-//! `driver.command_rate_hz`, at least 55 Hz (the base wants ≥ 50 Hz and stops by itself after
+//! `driver.command_rate_hz`, at least 60 Hz (the base wants ≥ 50 Hz and stops by itself after
 //! 500 ms without one; the margin absorbs scheduling jitter).
 //! Odometry: the 0x311 odometers (mm, per-side signs from the robot file) integrated as a diff
 //! drive, velocities from 0x221. Faults: 0x211 older than `heartbeat_timeout_s` (heartbeat
@@ -32,9 +32,10 @@ pub const RETRY_NS: u64 = 500_000_000;
 pub const CLEAR_NS: u64 = 1_000_000_000;
 /// The base wants 0x111 at at least this rate, Hz.
 pub const MIN_COMMAND_RATE_HZ: f64 = 50.0;
-/// The driver runs at least this much above [`MIN_COMMAND_RATE_HZ`]: scheduling jitter only
+/// The driver runs at least this much above [`MIN_COMMAND_RATE_HZ`] (60 Hz, 0.6 % of a 500 kbit/s
+/// bus): scheduling jitter only
 /// ever makes a cycle late, so a loop aimed exactly at 50 Hz averages just below it.
-pub const RATE_MARGIN: f64 = 1.1;
+pub const RATE_MARGIN: f64 = 1.2;
 
 /// The frames the driver decodes (system state, motion state, odometry): its socket's kernel
 /// receive filter, so other traffic on the bus never reaches the driver.
