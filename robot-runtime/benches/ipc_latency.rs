@@ -4,6 +4,9 @@
 //!
 //! * `iceoryx2 dtn/cmd` — the runtime's own path: `Publisher::publish` (loan, copy, send, notify)
 //!   → the driver's `IoxDriverIpc::wait` + `take_command`, as `dtn-robot driver` runs it;
+//! * `iceoryx2 + command spin` — the same with the driver's command spin (`--spin-us`,
+//!   here `DTN_BENCH_CMD_SPIN_US`, default 50): the driver polls the queue from `spin` before to
+//!   `spin` after the next command is due; its CPU cost (% of one core at 1 kHz) is printed;
 //! * `unix datagram` — the same 64-byte command through a plain Unix datagram socket (blocking
 //!   `recv`), the floor the kernel's wake-up path allows.
 //!
@@ -44,11 +47,17 @@ fn child(peer: &str, n: usize, mode: RealtimeMode) {
     let opts = rt(mode);
     let mut lat = Vec::with_capacity(n);
     let mut skipped = 0u64;
-    if peer == "iox" {
+    let mut spun_ns = 0u64;
+    let started = monotonic_now_ns();
+    if peer.starts_with("iox") {
         let s = IpcSettings { root: std::env::var("DTN_BENCH_ROOT").unwrap(), prefix: std::env::var("DTN_BENCH_PREFIX").unwrap() };
         let ctx = IpcContext::open("bench_driver", &s).unwrap();
         let mut ipc = IoxDriverIpc::open(&ctx).unwrap();
         apply_to_current_thread("bench_driver", &opts, opts.priority + 1).unwrap();
+        if peer == "iox-spin" {
+            let us = std::env::var("DTN_BENCH_CMD_SPIN_US").ok().and_then(|v| v.parse().ok()).unwrap_or(50);
+            ipc.set_command_spin(1_000_000, Duration::from_micros(us));
+        }
         println!("READY");
         let mut idle = 0;
         while lat.len() < n && idle < 5 {
@@ -63,6 +72,7 @@ fn child(peer: &str, n: usize, mode: RealtimeMode) {
         }
         let c = ipc.command_counters();
         skipped = c.superseded + c.lost;
+        spun_ns = ipc.spun_ns();
     } else {
         let path = std::env::var("DTN_BENCH_SOCK").unwrap();
         let sock = UnixDatagram::bind(&path).unwrap();
@@ -81,7 +91,8 @@ fn child(peer: &str, n: usize, mode: RealtimeMode) {
     for l in lat {
         println!("{l}");
     }
-    println!("DONE {skipped}");
+    let cost = spun_ns as f64 / (monotonic_now_ns() - started) as f64 * 100.0;
+    println!("DONE {skipped} {cost:.1}");
 }
 
 fn pct(v: &[u64], p: f64) -> f64 {
@@ -116,7 +127,7 @@ fn run_peer(peer: &str, n: usize, mode: RealtimeMode) -> (Vec<u64>, String, Vec<
     let cmd = VelocityCommand { vx_m_s: 0.1, mode: 1, ..Default::default() };
     let period = 1_000_000u64;
     let mut send = Vec::with_capacity(n);
-    if peer == "iox" {
+    if peer.starts_with("iox") {
         let ctx = IpcContext::open("bench_follower", &s).unwrap();
         let mut publ = ctx.publisher::<VelocityCommand>(Topic::Cmd).unwrap();
         std::thread::sleep(Duration::from_millis(200));
@@ -179,11 +190,16 @@ fn main() {
         if mode != RealtimeMode::Off && applied.fifo_priority.is_none() {
             println!("  (realtime {}: SCHED_FIFO not permitted here; running SCHED_OTHER)", mode.as_arg());
         }
-        for (peer, label) in [("iox", "iceoryx2 dtn/cmd (driver wait+take)"), ("uds", "unix datagram socket (recv)")] {
-            let (lat, skipped, send) = run_peer(peer, n, mode);
+        for (peer, label) in [
+            ("iox", "iceoryx2 dtn/cmd (driver wait+take)"),
+            ("iox-spin", "iceoryx2 dtn/cmd + command spin"),
+            ("uds", "unix datagram socket (recv)"),
+        ] {
+            let (lat, done, send) = run_peer(peer, n, mode);
+            let (skipped, cost) = done.split_once(' ').unwrap_or((done.as_str(), "0"));
             let p99 = pct(&lat, 0.99);
             println!(
-                "  {:<7} {:<34} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>6} {:>15}  {}",
+                "  {:<7} {:<34} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>6} {:>15}  {}{}",
                 mode.as_arg(),
                 label,
                 pct(&lat, 0.5),
@@ -192,7 +208,8 @@ fn main() {
                 pct(&lat, 1.0),
                 skipped,
                 format!("{:.1}/{:.1}", pct(&send, 0.5), pct(&send, 0.99)),
-                if peer == "iox" { if p99 <= GOAL_P99_US { "met" } else { "MISSED" } } else { "(peer)" }
+                if peer.starts_with("iox") { if p99 <= GOAL_P99_US { "met" } else { "MISSED" } } else { "(peer)" },
+                if peer == "iox-spin" { format!("  spin cost {cost} % of a core") } else { String::new() }
             );
         }
     }

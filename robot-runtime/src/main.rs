@@ -173,8 +173,11 @@ fn main() -> ExitCode {
             // One step above the follower: a command wakes the driver even on the follower's CPU.
             let rt = cli.realtime_options();
             robot_runtime::realtime::apply_to_current_thread("driver", &rt, rt.priority.saturating_add(1))?;
+            // Commands come once per follower period, on its absolute deadlines.
+            let follower_period_ns = (1e9 / cfg.follower.rate_hz.max(1.0)) as u64;
+            ipc.set_command_spin(follower_period_ns, rt.spin);
             robot_runtime::drivers::run(&cfg, &mut ipc, &MonotonicClock, &stop)?;
-            tracing::info!(commands = ?ipc.command_counters(), "driver stopped");
+            tracing::info!(commands = ?ipc.command_counters(), spun_ms = ipc.spun_ns() / 1_000_000, "driver stopped");
             Ok(0)
         }
         Command::CheckConfig { config } => check_config(config).map(|()| 0),

@@ -200,3 +200,43 @@ fn driver_wait_is_woken_by_a_command_and_otherwise_sleeps_to_its_deadline() {
     done_tx.send(()).unwrap();
     t.join().unwrap();
 }
+
+#[test]
+fn driver_command_spin_polls_around_the_due_time_and_still_takes_every_command() {
+    use robot_runtime::clock::monotonic_now_ns;
+    use robot_runtime::drivers::DriverIpc;
+    use robot_runtime::ipc::IoxDriverIpc;
+    let s = IpcSettings::unique_for_test("drvspin");
+    let ctx = IpcContext::open("drvspin", &s).unwrap();
+    let mut ipc = IoxDriverIpc::open(&ctx).unwrap();
+    ipc.set_command_spin(20_000_000, Duration::from_millis(2));
+    let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+    let t = std::thread::spawn({
+        let s = s.clone();
+        move || {
+            let ctx = IpcContext::open("drvspin_pub", &s).unwrap();
+            let mut p = ctx.publisher::<VelocityCommand>(Topic::Cmd).unwrap();
+            std::thread::sleep(Duration::from_millis(50));
+            let mut next = monotonic_now_ns();
+            for i in 1..=10u64 {
+                next += 20_000_000;
+                robot_runtime::ipc::sleep_until_ns(next);
+                p.publish(VelocityCommand { vx_m_s: 0.1, mode: 1, ..Default::default() }, i).unwrap();
+            }
+            let _ = done_rx.recv_timeout(Duration::from_secs(60));
+        }
+    });
+    let mut got = Vec::new();
+    let start = Instant::now();
+    while got.len() < 10 && start.elapsed() < Duration::from_secs(30) {
+        ipc.wait(5_000_000); // the driver's own period: 5 ms
+        if let Some(c) = ipc.take_command() {
+            got.push(c.timestamp_ns);
+        }
+    }
+    done_tx.send(()).unwrap();
+    t.join().unwrap();
+    assert_eq!(got, (1..=10).collect::<Vec<u64>>(), "every command, in order");
+    assert!(ipc.spun_ns() > 0, "the spin window was used");
+    assert_eq!(ipc.command_counters().lost, 0);
+}

@@ -242,6 +242,11 @@ impl<T: Stamped> Subscriber<T> {
         matches!(self.listener.timed_wait(|_| {}, timeout), Ok(n) if n > 0)
     }
 
+    /// Whether a sample is waiting (a shared-memory check, no system call; false on error).
+    pub fn has_samples(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(false)
+    }
+
     /// The event listener, for attaching to a [`WaitSet`].
     pub fn listener(&self) -> &Listener<Ipc> {
         &self.listener
