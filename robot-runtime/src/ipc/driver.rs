@@ -20,7 +20,8 @@ use crate::drivers::{DriverIpc, DriverIpcError};
 /// `epoll_wait`, after which reading the listener costs no blocking/non-blocking `fcntl` flips.
 ///
 /// **Command spin** ([`IoxDriverIpc::set_command_spin`], `--spin-us`): the follower publishes on
-/// absolute deadlines, so the next command is due one follower period after the last one. With
+/// absolute deadlines, so the next command is due one follower period after the last one's
+/// stamp. With
 /// a spin set, the wait sleeps until `spin` before that instant and then polls the queue (shared
 /// memory, no system call) until `spin` after it: a command that arrives in the window is seen
 /// without any wake-up latency. Outside the window, or when none comes, the event wakes it as
@@ -129,8 +130,13 @@ impl DriverIpc for IoxDriverIpc {
     fn take_command(&mut self) -> Option<VelocityCommand> {
         match self.cmd.take_latest() {
             Ok(c) => {
-                if c.is_some() {
-                    self.last_cmd_ns = Some(monotonic_now_ns());
+                if let Some(cmd) = &c {
+                    // The follower's stamp (CLOCK_MONOTONIC, taken as it publishes on its
+                    // deadline) places the next one better than our receive time; a stamp
+                    // from another timeline falls back to the receive time.
+                    let now = monotonic_now_ns();
+                    let sane = cmd.timestamp_ns <= now && now - cmd.timestamp_ns < self.cmd_period_ns.max(1);
+                    self.last_cmd_ns = Some(if sane { cmd.timestamp_ns } else { now });
                 }
                 c
             }
