@@ -4,7 +4,7 @@
 //!
 //! * `iceoryx2 dtn/cmd` — the runtime's own path: `Publisher::publish` (loan, copy, send, notify)
 //!   → the driver's `IoxDriverIpc::wait` + `take_command`, as `dtn-robot driver` runs it;
-//! * `iceoryx2 + command spin` — the same with the driver's command spin (`--spin-us`,
+//! * `iceoryx2 + command spin` — the same with the driver's command spin (`--cmd-spin-us`,
 //!   here `DTN_BENCH_CMD_SPIN_US`, default 50): the driver polls the queue from `spin` before to
 //!   `spin` after the next command is due; its CPU cost (% of one core at 1 kHz) is printed;
 //! * `unix datagram` — the same 64-byte command through a plain Unix datagram socket (blocking

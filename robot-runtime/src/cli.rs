@@ -33,6 +33,11 @@ pub struct Cli {
     /// spin / period of one core, hides the wake-up latency of an idle CPU).
     #[arg(long, global = true, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=2000))]
     pub spin_us: u32,
+    /// The driver polls `dtn/cmd` from this many microseconds before to as many after the next
+    /// command is due (0..=2000; at most 2 × this per follower period of one core). Meant for
+    /// use with `--realtime`: a SCHED_OTHER spinner is what a busy machine's scheduler punishes.
+    #[arg(long, global = true, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=2000))]
+    pub cmd_spin_us: u32,
     /// The subcommand.
     #[command(subcommand)]
     pub command: Command,
@@ -80,6 +85,7 @@ impl Cli {
             mode: self.realtime,
             priority: self.rt_priority,
             spin: std::time::Duration::from_micros(u64::from(self.spin_us)),
+            command_spin: std::time::Duration::from_micros(u64::from(self.cmd_spin_us)),
         }
     }
 
@@ -92,6 +98,8 @@ impl Cli {
             self.rt_priority.to_string().into(),
             "--spin-us".into(),
             self.spin_us.to_string().into(),
+            "--cmd-spin-us".into(),
+            self.cmd_spin_us.to_string().into(),
         ]
     }
 
@@ -281,7 +289,7 @@ mod tests {
         let rt = cli.realtime_options();
         assert_eq!((rt.mode, rt.priority, rt.spin), (RealtimeMode::Try, 40, std::time::Duration::from_micros(150)));
         let args: Vec<String> = cli.realtime_args().iter().map(|a| a.to_string_lossy().into_owned()).collect();
-        assert_eq!(args, ["--realtime", "try", "--rt-priority", "40", "--spin-us", "150"]);
+        assert_eq!(args, ["--realtime", "try", "--rt-priority", "40", "--spin-us", "150", "--cmd-spin-us", "0"]);
         let child = Cli::try_parse_from(["dtn-robot", "--realtime", "require", "--rt-priority", "60", "follower", "--config", "r.toml"]).unwrap();
         assert_eq!((child.realtime, child.rt_priority, child.spin_us), (RealtimeMode::Require, 60, 0));
         assert!(Cli::try_parse_from(["dtn-robot", "follower", "-c", "r", "--rt-priority", "99"]).is_err());

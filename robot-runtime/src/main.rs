@@ -175,7 +175,7 @@ fn main() -> ExitCode {
             robot_runtime::realtime::apply_to_current_thread("driver", &rt, rt.priority.saturating_add(1))?;
             // Commands come once per follower period, on its absolute deadlines.
             let follower_period_ns = (1e9 / cfg.follower.rate_hz.max(1.0)) as u64;
-            ipc.set_command_spin(follower_period_ns, rt.spin);
+            ipc.set_command_spin(follower_period_ns, rt.command_spin);
             robot_runtime::drivers::run(&cfg, &mut ipc, &MonotonicClock, &stop)?;
             tracing::info!(commands = ?ipc.command_counters(), spun_ms = ipc.spun_ns() / 1_000_000, "driver stopped");
             Ok(0)

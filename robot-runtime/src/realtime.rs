@@ -1,7 +1,7 @@
 //! Real-time set-up of the control processes and the absolute-deadline wait of their loops.
 //!
 //! In: [`RealtimeOptions`] from the command line (`--realtime off|try|require`, `--rt-priority`,
-//! `--spin-us`). Out: [`apply_to_current_thread`] (SCHED_FIFO for the calling thread, all pages
+//! `--spin-us`, `--cmd-spin-us`). Out: [`apply_to_current_thread`] (SCHED_FIFO for the calling thread, all pages
 //! locked) and [`DeadlineWaiter`], which the follower's fixed-rate loop sleeps in.
 //!
 //! **Why a timerfd.** The follower waits for its next period *and* for a plan or control event.
@@ -69,11 +69,13 @@ pub struct RealtimeOptions {
     pub priority: u8,
     /// Busy-wait this long before each loop deadline (0: none).
     pub spin: Duration,
+    /// The driver's command spin (see `IoxDriverIpc::set_command_spin`; 0: none).
+    pub command_spin: Duration,
 }
 
 impl Default for RealtimeOptions {
     fn default() -> Self {
-        Self { mode: RealtimeMode::Off, priority: DEFAULT_PRIORITY, spin: Duration::ZERO }
+        Self { mode: RealtimeMode::Off, priority: DEFAULT_PRIORITY, spin: Duration::ZERO, command_spin: Duration::ZERO }
     }
 }
 

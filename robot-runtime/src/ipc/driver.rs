@@ -19,7 +19,7 @@ use crate::drivers::{DriverIpc, DriverIpcError};
 /// timed wait rounded its `SO_RCVTIMEO` to scheduler ticks), and a command wakes it through
 /// `epoll_wait`, after which reading the listener costs no blocking/non-blocking `fcntl` flips.
 ///
-/// **Command spin** ([`IoxDriverIpc::set_command_spin`], `--spin-us`): the follower publishes on
+/// **Command spin** ([`IoxDriverIpc::set_command_spin`], `--cmd-spin-us`): the follower publishes on
 /// absolute deadlines, so the next command is due one follower period after the last one's
 /// stamp. With
 /// a spin set, the wait sleeps until `spin` before that instant and then polls the queue (shared
