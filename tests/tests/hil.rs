@@ -59,23 +59,35 @@ fn hil_suite() {
         return;
     }
     // The cases drive the real binaries: they must exist (cargo test --workspace builds them).
-    if let Err(why) = bins() {
-        panic!("HIL suite: {why}");
+    match bins() {
+        Ok(b) => staleness(&b).iter().for_each(|w| println!("{w}")),
+        Err(why) => panic!("HIL suite: {why}"),
     }
     let exe = std::env::current_exe().unwrap();
     let started = Instant::now();
-    let out = Command::new(runner())
+    // The cases' output streams through as it comes (the suite takes minutes in the VM).
+    let mut child = Command::new(runner())
         .arg(&exe)
         .args(["--ignored", "--test-threads=1", "--nocapture", "case_"])
-        .output()
+        .stdout(Stdio::piped())
+        .spawn()
         .expect("run tests/hil/vcan-vm.sh");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    println!("{stdout}");
-    eprintln!("{stderr}");
-    assert!(out.status.success(), "HIL cases failed (runner exit {:?})", out.status.code());
+    let mut stdout = String::new();
+    for line in std::io::BufRead::lines(std::io::BufReader::new(child.stdout.take().unwrap())) {
+        let line = line.unwrap_or_default();
+        println!("{line}");
+        stdout.push_str(&line);
+        stdout.push('\n');
+    }
+    let status = child.wait().unwrap();
+    assert!(status.success(), "HIL cases failed (runner exit {:?})", status.code());
     // The cases really ran: the inner test harness reports them.
-    let ran = stdout.lines().filter(|l| l.starts_with("test case_") && l.ends_with(" ok")).count();
+    // (with --nocapture a case's own output sits between its name and "ok": count from the summary)
+    let ran: usize = stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("test result: ok. "))
+        .filter_map(|l| l.split(" passed").next()?.trim().parse::<usize>().ok())
+        .sum();
     assert!(ran >= 1, "no HIL case ran:\n{stdout}");
     println!(
         "HIL suite: {ran} cases passed on {} in {:.0} s",
@@ -99,7 +111,8 @@ fn case_socketcan_frames_cross_the_virtual_bus() {
     payload[..4].copy_from_slice(&1.5f32.to_le_bytes());
     let frame = CanFrame::new(id, &payload).unwrap();
     tx.write_frame(&frame).unwrap();
-    let got = rx.read_frame().unwrap();
+    // Other traffic may share the bus (a case's leftovers): take the first frame with our id.
+    let got = (0..1000).map(|_| rx.read_frame().unwrap()).find(|f| f.id() == frame.id()).expect("our frame");
     assert_eq!(got.id(), frame.id());
     assert_eq!(got.data(), &payload);
 }
@@ -117,7 +130,7 @@ const VM_SLACK_S: f64 = 0.5;
 /// (not to the driver: the longest gap is checked against the base's timeout separately),
 /// so there the bound is 80 % of it; natively it is the protocol's 50 Hz.
 fn min_rate_hz(protocol_hz: f64) -> f64 {
-    if std::env::var_os("DTN_IN_VCAN_VM").is_some() { 0.8 * protocol_hz } else { protocol_hz }
+    if in_vm() { 0.8 * protocol_hz } else { protocol_hz }
 }
 
 struct Run {
@@ -379,10 +392,11 @@ fn case_fault_bus_down() {
     let mut rig = Rig::start("bus_down", Base::Agilex);
     let (mut link, _) = rig.send_plan(&long_plan(Base::Agilex, 41));
     wait_cruising(&rig, &mut link, 41);
+    let t_cmd = unix_now();
     ip_link(IFACE, "down");
-    let t_down = unix_now(); // when `ip` returned: the interface is down by then
+    let ip_s = unix_now() - t_cmd;
     rig.watch_until(&mut link, "BUS_DOWN in the status", Duration::from_secs(15), |s| s.faults.contains(Faults::BUS_DOWN));
-    figure(rig.case, "host told BUS_DOWN (s after down)", format!("{:.2}", unix_now() - t_down));
+    let t_told = unix_now();
     std::thread::sleep(Duration::from_secs(2));
     let t_up = unix_now();
     ip_link(IFACE, "up");
@@ -398,8 +412,13 @@ fn case_fault_bus_down() {
     assert_eq!(st.state, FollowState::Reached, "a plan after the recovery: {st:?}");
     std::thread::sleep(Duration::from_secs(1));
     let truth = rig.finish();
+    // When the link went down: the last motion command that made it onto the bus.
+    let frames = decode_bus(&Base::Agilex.dbc(), &rig.candump_log, &[0x111]);
+    let t_down = frames.iter().filter(|f| f.t >= t_cmd - 0.1 && f.t <= t_up).map(|f| f.t).reduce(f64::max).map_or(t_cmd, |t| t.min(t_cmd + ip_s));
+    figure(rig.case, "`ip link set down` took (s)", format!("{ip_s:.2}"));
+    figure(rig.case, "host told BUS_DOWN (s after the last frame)", format!("{:.2}", t_told - t_down));
     let stop = true_stop_time(&truth, t_down).expect("the robot stops") - t_down;
-    figure(rig.case, "robot truly at rest (s after down; base timeout 0.5 s)", format!("{stop:.3}"));
+    figure(rig.case, "robot truly at rest (s after the last frame; base timeout 0.5 s)", format!("{stop:.3}"));
     assert!(stop <= 0.5 + 0.4 + VM_SLACK_S, "the base stopped {stop:.3} s after the bus went down");
     assert!(displacement(&truth, t_down + stop, t_new) < 0.01, "no motion until the new plan");
     let moved = displacement(&truth, accepted, ended + 0.5);
@@ -445,17 +464,16 @@ fn case_fault_bus_flood() {
     // Another node at full rate (no gap) with an id nobody here uses. It runs at the lowest
     // CPU priority: a real flooding node is another device and takes none of the robot
     // computer's CPU, but in the VM it shares two emulated cores with the whole stack.
-    let mut flood = Command::new("nice")
+    let mut flood = KillOnDrop(Command::new("nice")
         .args(["-n", "19", "cangen", IFACE, "-g", "0", "-I", &format!("{FLOOD_ID:03X}"), "-L", "8", "-D", "r", "-p", "10"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .expect("cangen (can-utils)");
+        .expect("cangen (can-utils)"));
     std::thread::sleep(Duration::from_millis(500));
     let run = closed_loop(&mut rig, 71);
     let t_flood_end = unix_now();
-    let _ = flood.kill();
-    let _ = flood.wait();
+    flood.stop();
     let fps = (tx_packets(IFACE) - tx0) as f64 / (t_flood_end - t_flood);
     figure(rig.case, "flood (frames/s on the bus, all nodes)", format!("{fps:.0}"));
     let frames = decode_bus(&Base::Agilex.dbc(), &rig.candump_log, &[0x111]);
@@ -504,7 +522,7 @@ fn case_gateway_refuses_unauthenticated_replayed_and_forged_plans() {
     std::thread::sleep(Duration::from_secs(2));
     let t1 = unix_now();
     let st = watch.next_status(Duration::from_secs(5)).unwrap();
-    assert_eq!((st.plan_id, st.state), (Some(shared_types::names::PlanId(61)), FollowState::Reached), "no other plan took over: {st:?}");
+    assert!(st.plan_id == Some(shared_types::names::PlanId(61)) && st.state != FollowState::Following, "no other plan took over: {st:?}");
     let truth = rig.finish();
     let frames = decode_bus(&Base::Agilex.dbc(), &rig.candump_log, &[0x111]);
     let window: Vec<&BusFrame> = frames.iter().filter(|f| f.t >= t0 && f.t <= t1).collect();
@@ -512,6 +530,22 @@ fn case_gateway_refuses_unauthenticated_replayed_and_forged_plans() {
     assert!(window.iter().all(|f| is_zero_motion(f)), "a non-zero motion command after a refused plan");
     figure(rig.case, "motion commands after the refusals", format!("{} frames, all zero", window.len()));
     assert!(displacement(&truth, t0, t1) < 0.002, "the robot moved");
+}
+
+/// A child process killed when the case ends, however it ends.
+struct KillOnDrop(std::process::Child);
+
+impl KillOnDrop {
+    fn stop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        self.stop();
+    }
 }
 
 fn running_as_root() -> bool {

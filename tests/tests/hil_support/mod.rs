@@ -52,6 +52,38 @@ pub fn run_dir() -> PathBuf {
     exe.parent().and_then(Path::parent).unwrap().join("hil-runs")
 }
 
+/// Whether the cases run inside the emulated VM (`tests/hil/vcan-vm.sh` sets this).
+pub fn in_vm() -> bool {
+    std::env::var_os("DTN_IN_VCAN_VM").is_some()
+}
+
+/// Newest modification time of the files under `dir`.
+fn newest(dir: &Path) -> Option<SystemTime> {
+    let mut best = None;
+    for e in std::fs::read_dir(dir).ok()?.filter_map(Result::ok) {
+        let p = e.path();
+        let t = if p.is_dir() { newest(&p) } else { e.metadata().ok().and_then(|m| m.modified().ok()) };
+        best = best.max(t);
+    }
+    best
+}
+
+/// A warning when a binary is older than its crate's sources (`cargo test -p dtn-tests` does not
+/// rebuild other packages' binaries; `cargo test --workspace` does).
+pub fn staleness(b: &Bins) -> Vec<String> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    [(&b.robot, "robot-runtime"), (&b.planner, "host-planner")]
+        .into_iter()
+        .filter_map(|(bin, krate)| {
+            let built = std::fs::metadata(bin).ok()?.modified().ok()?;
+            let src = newest(&root.join(krate).join("src"))?;
+            (src > built).then(|| {
+                format!("WARNING: {} is older than {krate}/src: the suite tests the old build (cargo build -p {krate} --bins)", bin.display())
+            })
+        })
+        .collect()
+}
+
 pub fn unix_now() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_secs_f64()
 }
@@ -314,6 +346,11 @@ impl Rig {
                     format!("listen = \"127.0.0.1:{port}\"")
                 } else if l.starts_with("key_file") {
                     format!("key_file = \"{}\"", dir.join("robot.key").display())
+                } else if l.starts_with("odometry_timeout_s") && in_vm() {
+                    // The emulated VM stalls processes for a few hundred ms now and then; a
+                    // stale-odometry blip would fault a plan that is tracking fine. The command
+                    // and heartbeat timeouts (which the cases measure) stay as shipped.
+                    "odometry_timeout_s = 0.5".to_string()
                 } else {
                     l.to_string()
                 }
