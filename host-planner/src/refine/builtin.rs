@@ -33,12 +33,12 @@ use std::f64::consts::PI;
 use hw_config::robot::RobotKind;
 use hw_config::RobotConfig;
 use image::RgbImage;
-use nalgebra::Point3;
 
 use super::{GroundedObject, ObjectRole, Provenance, RefineError, RefineRequest, RefinedTask, Refiner, SceneObject, TurnDirection};
 use crate::detect::track::classes_for_kind;
 use crate::detect::{DetectError, Detector, DetectorConfig};
 use crate::geometry::{Camera, PlanFrame};
+use crate::geometry::ground_pose::{fit_ground_pose, BodyBox, BoundingBox, GroundFitConfig, YawPrior};
 use crate::scene::{find_objects, ColourName, GroundObject, SegmentConfig, ShapeName};
 
 /// The model name the built-in reports (so every record says what produced it).
@@ -388,19 +388,10 @@ fn detector_unavailable(e: &DetectError) -> bool {
 
 /// The body box's image box at a ground pose (its 8 corners projected), px.
 pub fn body_box_px(camera: &Camera, plan: &PlanFrame, robot: &RobotConfig, x_m: f64, y_m: f64, yaw_rad: f64) -> Option<[f64; 4]> {
-    let b = &robot.body;
-    let (s, c) = yaw_rad.sin_cos();
-    let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-    for dx in [-b.length_m / 2.0, b.length_m / 2.0] {
-        for dy in [-b.width_m / 2.0, b.width_m / 2.0] {
-            for z in [b.base_height_m, b.base_height_m + b.height_m] {
-                let p = Point3::new(x_m + c * dx - s * dy, y_m + s * dx + c * dy, z);
-                let px = plan.pixel_from_plan(camera, &p).ok()?;
-                bb = [bb[0].min(px.x), bb[1].min(px.y), bb[2].max(px.x), bb[3].max(px.y)];
-            }
-        }
-    }
-    Some(bb)
+    // The same visible-shape model as the extraction's ground fit (with the robot file's ground
+    // footprint, if any), so a dream's robot is drawn the way the extraction measures it.
+    let b = BodyBox::from(&robot.body).image_box(camera, plan, &crate::geometry::ground_pose::GroundPose { x_m, y_m, yaw_rad })?;
+    Some([b.u_min_px, b.v_min_px, b.u_max_px, b.v_max_px])
 }
 
 fn fallback_fix(pose: &KnownRobotPose, camera: &Camera, plan: &PlanFrame, robot: &RobotConfig, why: &str) -> Result<RobotFix, RefineError> {
@@ -459,15 +450,28 @@ fn locate_robot(cfg: &BuiltinRefinerConfig, scene_path: &std::path::Path, img: &
             found: seen,
         });
     };
-    // The box's bottom edge is the robot's rear on the floor (it faces away from the camera);
-    // the body-box centre lies half a length further along +x.
-    let (bx, by) = d.bbox.bottom_center();
-    let rear = plan
-        .ground_from_pixel(camera, &nalgebra::Point2::new(f64::from(bx), f64::from(by)))
-        .map_err(|e| RefineError::Backend { backend: "builtin".into(), message: format!("robot box cannot be placed on the ground: {e}") })?;
+    // The ground-constrained fit of the robot's body (the extraction's own estimator), facing
+    // away from the camera. (The box's bottom centre pushed back by half a length, used before,
+    // put the ugv-red-blue robot 7 cm too far; the built-in dreamer anchors its ground truth on
+    // this start while the robot's pixels stay where the photo has them, so that error grew to
+    // 0.11 m between the dream's truth and the extracted goal.)
+    let bbox = BoundingBox { u_min_px: f64::from(d.bbox.x0), v_min_px: f64::from(d.bbox.y0), u_max_px: f64::from(d.bbox.x1), v_max_px: f64::from(d.bbox.y1) };
+    let fit_cfg = GroundFitConfig { yaw_prior: Some(YawPrior { yaw_rad: 0.0, sigma_rad: 0.35 }), ..GroundFitConfig::default() };
+    let ground_m = match fit_ground_pose(camera, plan, &BodyBox::from(&robot.body), &bbox, &fit_cfg) {
+        Ok(fit) => [fit.pose.x_m, fit.pose.y_m],
+        Err(_) => {
+            // The box's bottom edge is the robot's rear on the floor; the body-box centre lies
+            // half a length further along +x.
+            let (bx, by) = d.bbox.bottom_center();
+            let rear = plan
+                .ground_from_pixel(camera, &nalgebra::Point2::new(f64::from(bx), f64::from(by)))
+                .map_err(|e| RefineError::Backend { backend: "builtin".into(), message: format!("robot box cannot be placed on the ground: {e}") })?;
+            [rear.x + robot.body.length_m / 2.0, rear.y]
+        }
+    };
     Ok(RobotFix {
         bbox_px: [f64::from(d.bbox.x0), f64::from(d.bbox.y0), f64::from(d.bbox.x1), f64::from(d.bbox.y1)],
-        ground_m: [rear.x + robot.body.length_m / 2.0, rear.y],
+        ground_m,
         yaw_rad: 0.0,
         how: format!("detected as {} (score {:.2}), assumed facing away from the camera", d.class_name, d.score),
         warning: None,

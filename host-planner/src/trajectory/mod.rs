@@ -13,7 +13,8 @@
 //! paper's IPPE on the box corners), solved directly against that frame's camera, so camera
 //! motion is accounted for exactly. The positions then go through the constant-velocity Kalman
 //! filter (forward; χ² gating rejects outliers) and the RTS smoother (backward). Heading is the
-//! direction of the smoothed velocity where the robot moves; a second pass refits the boxes with
+//! direction of a chord of the smoothed track where the robot moves (carried over where it
+//! stands); a second pass refits the boxes with
 //! that heading as a prior (it resolves the box's yaw ambiguity). Missing detections: runs of
 //! up to [`TrajectoryConfig::max_gap_frames`] frames are filled by the smoother and flagged;
 //! longer runs are a [`TrajectoryError::LongGap`] naming the frames.
@@ -95,6 +96,10 @@ pub struct TrajectoryConfig {
     pub max_fit_rms_fraction: f64,
     /// Below this speed the heading is carried from neighbouring frames, m/s.
     pub heading_min_speed_m_s: f64,
+    /// Shortest chord of the smoothed track that gives a frame its heading, m.
+    pub heading_chord_m: f64,
+    /// Farthest a heading chord reaches from its frame, frames on either side.
+    pub heading_window_frames: usize,
     /// σ of the heading prior of the second pass, rad (`None`: one pass only).
     pub heading_prior_sigma_rad: Option<f64>,
     /// Per-edge σ factors `[left, top, right, bottom]` of a refinement after the ground fit
@@ -118,6 +123,8 @@ impl Default for TrajectoryConfig {
             bridged_sigma_factor: 3.0,
             max_fit_rms_fraction: 0.1,
             heading_min_speed_m_s: 0.04,
+            heading_chord_m: 0.15,
+            heading_window_frames: 16,
             heading_prior_sigma_rad: Some(0.35),
             edge_sigma_factors: None,
         }
@@ -394,28 +401,57 @@ fn filter_pass(obs: &[Observation], meas: &[Option<Meas>], cfg: &TrajectoryConfi
     Ok(out)
 }
 
-/// Heading from the direction of travel: the smoothed velocity where the robot moves faster than
-/// `min_speed`, carried from the nearest such frame elsewhere (`fallback` if it never moves).
-fn fill_headings(points: &mut [TrajectoryPoint], min_speed: f64, fallback: f64) {
-    let moving: Vec<Option<f64>> =
-        points.iter().map(|p| (p.vx_m_s.hypot(p.vy_m_s) >= min_speed).then(|| p.vy_m_s.atan2(p.vx_m_s))).collect();
-    if moving.iter().all(Option::is_none) {
+/// Heading from the direction of travel; returns per frame whether the heading is the frame's
+/// own (else carried from the nearest frame that has one, or `fallback` if none has).
+///
+/// A frame has its own heading where the smoothed speed is at least `min_speed` and a chord of
+/// the smoothed track at least `chord_m` long, spanning the frame within `window` frames on
+/// either side, exists: the heading is that chord's direction. (The instantaneous velocity's
+/// direction, used before, swings wildly as a robot slows to a stop — on the ugv-red-blue demo
+/// it was 0.8 rad off over the last moving frames, and the second pass's heading prior then
+/// pulled the final position 8 cm off.)
+fn fill_headings(points: &mut [TrajectoryPoint], min_speed: f64, chord_m: f64, window: usize, fallback: f64) -> Vec<bool> {
+    let n = points.len();
+    let own: Vec<Option<f64>> = (0..n)
+        .map(|k| {
+            if points[k].vx_m_s.hypot(points[k].vy_m_s) < min_speed {
+                return None;
+            }
+            let (mut i, mut j) = (k, k);
+            for step in 0..2 * window {
+                let chord = (points[j].x_m - points[i].x_m, points[j].y_m - points[i].y_m);
+                if chord.0.hypot(chord.1) >= chord_m {
+                    return Some(chord.1.atan2(chord.0));
+                }
+                // Widen on alternate sides, within the window and the track.
+                let (can_j, can_i) = (j + 1 < n && j - k < window, i > 0 && k - i < window);
+                match (step % 2 == 0, can_j, can_i) {
+                    (true, true, _) | (false, true, false) => j += 1,
+                    (_, _, true) => i -= 1,
+                    _ => break,
+                }
+            }
+            None
+        })
+        .collect();
+    let has_own: Vec<bool> = own.iter().map(Option::is_some).collect();
+    if own.iter().all(Option::is_none) {
         for p in points.iter_mut() {
             p.yaw_rad = fallback;
         }
-        return;
+        return has_own;
     }
-    let n = points.len();
     for k in 0..n {
-        let yaw = moving[k].or_else(|| {
+        let yaw = own[k].or_else(|| {
             (1..n).find_map(|d| {
-                let before = k.checked_sub(d).and_then(|i| moving[i]);
-                let after = (k + d < n).then(|| moving[k + d]).flatten();
-                after.or(before)
+                let before = k.checked_sub(d).and_then(|i| own[i]);
+                let after = (k + d < n).then(|| own[k + d]).flatten();
+                before.or(after)
             })
         });
         points[k].yaw_rad = wrap_angle(yaw.unwrap_or(fallback));
     }
+    has_own
 }
 
 /// The trajectory of the robot over all frames (see the module doc).
@@ -437,22 +473,30 @@ pub fn extract_trajectory(
     let meas: Vec<Option<Meas>> = observations.iter().zip(poses).map(|(o, p)| measure(o, p, camera, body, cfg, None)).collect();
     check_gaps(&meas.iter().map(Option::is_some).collect::<Vec<_>>(), cfg.max_gap_frames)?;
     let mut points = filter_pass(observations, &meas, cfg)?;
-    fill_headings(&mut points, cfg.heading_min_speed_m_s, 0.0);
-    // Pass 2: the direction of travel as the fit's yaw prior.
-    if cfg.method == PoseMethod::GroundFit && cfg.heading_prior_sigma_rad.is_some() {
+    let heading = |points: &mut [TrajectoryPoint], fallback: f64| {
+        fill_headings(points, cfg.heading_min_speed_m_s, cfg.heading_chord_m, cfg.heading_window_frames, fallback)
+    };
+    let own = heading(&mut points, 0.0);
+    // Pass 2: the direction of travel as the fit's yaw prior; where the robot stands, the
+    // heading carried from where it last moved (a robot that never moves gets none).
+    if cfg.method == PoseMethod::GroundFit && cfg.heading_prior_sigma_rad.is_some() && own.iter().any(|&o| o) {
         let meas2: Vec<Option<Meas>> = observations
             .iter()
             .zip(poses)
             .zip(&points)
-            .map(|((o, p), tp)| {
-                let moving = tp.vx_m_s.hypot(tp.vy_m_s) >= cfg.heading_min_speed_m_s;
-                measure(o, p, camera, body, cfg, moving.then_some(tp.yaw_rad))
+            .zip(&own)
+            .map(|(((o, p), tp), &own)| {
+                let mut c = *cfg;
+                if !own {
+                    c.heading_prior_sigma_rad = c.heading_prior_sigma_rad.map(|s| 2.0 * s);
+                }
+                measure(o, p, camera, body, &c, Some(tp.yaw_rad))
             })
             .collect();
         if check_gaps(&meas2.iter().map(Option::is_some).collect::<Vec<_>>(), cfg.max_gap_frames).is_ok() {
             let fallback = points.first().map_or(0.0, |p| p.yaw_rad);
             points = filter_pass(observations, &meas2, cfg)?;
-            fill_headings(&mut points, cfg.heading_min_speed_m_s, fallback);
+            heading(&mut points, fallback);
         }
     }
     let rms: Vec<f64> = points.iter().filter_map(|p| p.fit_rms_px).collect();
