@@ -32,9 +32,9 @@ pub const RETRY_NS: u64 = 500_000_000;
 pub const CLEAR_NS: u64 = 1_000_000_000;
 /// The base wants 0x111 at at least this rate, Hz.
 pub const MIN_COMMAND_RATE_HZ: f64 = 50.0;
-/// The driver runs at least this much above [`MIN_COMMAND_RATE_HZ`] (60 Hz, 0.6 % of a 500 kbit/s
-/// bus): scheduling jitter only
-/// ever makes a cycle late, so a loop aimed exactly at 50 Hz averages just below it.
+/// The driver runs at least this much above [`MIN_COMMAND_RATE_HZ`] (60 Hz, 0.6 % of a
+/// 500 kbit/s bus): scheduling jitter only ever makes a cycle late, so a loop aimed exactly at
+/// 50 Hz averages just below it.
 pub const RATE_MARGIN: f64 = 1.2;
 
 /// The frames the driver decodes (system state, motion state, odometry): its socket's kernel
