@@ -32,6 +32,7 @@ pub mod camera_motion;
 pub mod cancel;
 pub mod detect;
 pub mod dream;
+pub mod execute;
 pub mod filter;
 pub mod geometry;
 pub mod link;

@@ -4,7 +4,8 @@
 //! Exit codes ([`super::exit_code`]): 0 ok · 2 bad command line · 3 bad input file (config,
 //! video, camera not matching the video, robot file of the wrong kind) · 4 extraction failed
 //! (robot never found, long gaps, path too short) · 5 missing dependency (ffmpeg, ONNX Runtime,
-//! detector model) · 6 refiner/dreamer failed · 7 output folder not writable · 130 cancelled.
+//! detector model) · 6 refiner/dreamer failed · 7 output folder not writable · 8 `demo --execute`:
+//! the simulated robot did not reach the goal or the runtime could not run · 130 cancelled.
 //!
 //! Progress goes to stderr (a line per stage, updated in place on a terminal); `--json` prints
 //! one JSON object with the outcome (or the error and its exit code) on stdout.
@@ -173,6 +174,11 @@ pub struct DemoArgs {
     /// Print one JSON object with the outcome on stdout.
     #[arg(long)]
     pub json: bool,
+    /// After planning, run the robot runtime (`dtn-robot`, next to this executable or on PATH)
+    /// on a simulated robot, send it the plan over TCP and plot the executed path against the
+    /// plan (executed.csv, executed_vs_plan.png, report.json's "execution").
+    #[arg(long)]
+    pub execute: bool,
 }
 
 struct Progress {
@@ -541,8 +547,65 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<ExitCode> {
         extraction: ExtractionArgs { method: MethodArg::GroundFit, max_gap_frames: 8, goal_tolerance_m: 0.05, speed_m_s: None, no_video: false, json: a.json },
     };
     let code = run_plan(&plan)?;
-    if !a.json && code == ExitCode::SUCCESS {
+    if code != ExitCode::SUCCESS {
+        return Ok(code);
+    }
+    if a.execute {
+        return execute_demo_plan(a, &plan.robot);
+    }
+    if !a.json {
         println!("demo done: open {}/overlay.png, plot.png and annotated.mp4; send the plan with `dreamtonav send --robot HOST:7450 --key robot.key {}/plan.json`", a.out.display(), a.out.display());
     }
     Ok(code)
+}
+
+/// `demo --execute`: the plan just written, on a simulated robot ([`crate::execute`]).
+fn execute_demo_plan(a: &DemoArgs, robot_file: &Path) -> anyhow::Result<ExitCode> {
+    use crate::execute::{execute_plan, find_dtn_robot, ExecuteConfig};
+    let plan_path = a.out.join("plan.json");
+    let file = plan_path.display().to_string();
+    let plan = match crate::link::plan_file::PlanFile::load(&plan_path).and_then(|p| p.to_plan(&file)) {
+        Ok(p) => p,
+        Err(e) => return Ok(fail(a.json, exit_code::INTERNAL, &e.to_string())),
+    };
+    let robot = match load_robot(robot_file) {
+        Ok(r) => r,
+        Err(m) => return Ok(fail(a.json, exit_code::BAD_INPUT, &m)),
+    };
+    let bin = match find_dtn_robot() {
+        Ok(b) => b,
+        Err(e) => return Ok(fail(a.json, exit_code::EXECUTION_FAILED, &e.to_string())),
+    };
+    let json_out = a.json;
+    let mut progress = |m: &str| {
+        if !json_out {
+            eprintln!("{m}");
+        }
+    };
+    let report = match execute_plan(&plan, robot_file, &robot, &a.out, &ExecuteConfig::new(bin), &mut progress) {
+        Ok(r) => r,
+        Err(e) => return Ok(fail(a.json, exit_code::EXECUTION_FAILED, &format!("execute: {e}"))),
+    };
+    // report.json gains the execution.
+    let report_path = a.out.join("report.json");
+    if let Ok(text) = std::fs::read_to_string(&report_path)
+        && let Ok(serde_json::Value::Object(mut m)) = serde_json::from_str::<serde_json::Value>(&text)
+    {
+        m.insert("execution".into(), serde_json::to_value(&report).unwrap_or_default());
+        if let Ok(t) = serde_json::to_string_pretty(&serde_json::Value::Object(m)) {
+            let _ = crate::report::write_bytes(&report_path, t.as_bytes());
+        }
+    }
+    let reached = report.end_state == "reached";
+    if a.json {
+        println!("{}", json!({ "ok": reached, "execution": report }));
+    } else {
+        println!("executed on {}", report.simulator);
+        println!(
+            "  {} after {:.1} s: tracking RMS {:.3} m (max {:.3} m) against the plan, final error {:.3} m from the goal (tolerance {:.3} m)",
+            report.end_state, report.duration_s, report.tracking_rms_m, report.tracking_max_m, report.final_error_m, report.goal_tolerance_m
+        );
+        println!("demo done: open {0}/executed_vs_plan.png (executed against planned), {0}/plot.png, overlay.png and annotated.mp4", a.out.display());
+    }
+    Ok(if reached { ExitCode::SUCCESS } else { ExitCode::from(exit_code::EXECUTION_FAILED) })
 }
