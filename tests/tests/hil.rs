@@ -122,8 +122,9 @@ fn case_socketcan_frames_cross_the_virtual_bus() {
 /// Tracking bounds of the closed loop (the acceptance figures).
 const MAX_TRACKING_RMS_M: f64 = 0.05;
 const MAX_FINAL_ERROR_M: f64 = 0.03;
-/// Slack added to every latency bound: the VM emulates its CPUs (5–10× slower, jittery).
-const VM_SLACK_S: f64 = 0.5;
+/// Slack added to every latency bound: the VM emulates its CPUs (5–10× slower, and on a
+/// loaded machine a process can stall for half a second).
+const VM_SLACK_S: f64 = 1.0;
 
 /// The lowest command rate accepted, Hz: the AgileX base wants >= 50 Hz (the driver aims at
 /// 60). Inside the emulated VM on a loaded machine whole cycles are lost to the emulation
