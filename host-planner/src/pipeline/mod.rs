@@ -7,9 +7,9 @@
 //! the files written, the report) or a [`PipelineError`] that says what to fix; a failed run
 //! leaves no plan in the output folder (see [`crate::report`]).
 //!
-//! Frames are streamed: one decoded frame, the camera-motion keyframe pyramid and per-frame boxes
-//! and poses are all that is kept, so memory does not grow with the video's length beyond a few
-//! hundred bytes per frame. A second pass over the video draws `annotated.mp4`.
+//! Frames are streamed: the decoded frame (and two read ahead), the camera-motion keyframe
+//! pyramid and per-frame boxes and poses are all that is kept, so memory does not grow with the
+//! video's length beyond a few hundred bytes per frame. A second pass over the video draws `annotated.mp4`.
 //!
 //! [`cli`] holds the `plan`, `extract` and `demo` subcommands of `dreamtonav`.
 
@@ -324,7 +324,9 @@ pub fn extract(req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError>
     timer.add("detector_load", t);
     // Pass 1: decode, detect, camera motion.
     let t = Instant::now();
-    let mut reader = video::open(req.video)?;
+    // Decoded two frames ahead on a thread of its own, overlapping detection (the "decode"
+    // stage is then the time spent waiting for a frame).
+    let mut reader = video::Prefetch::new(video::open(req.video)?, 2);
     let total = info.frame_count;
     let mut motion = CameraMotionEstimator::new(&camera, &first, req.camera_motion);
     let mut per_frame: Vec<Vec<Detection>> = Vec::new();
@@ -467,7 +469,7 @@ pub fn extract(req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError>
         if video::ffmpeg_available() {
             let mut writer = VideoWriter::create(staging.path("annotated.mp4"), w, h, &WriterOptions { fps, ..WriterOptions::default() })?;
             timer.add("annotate_encode", t);
-            let mut reader = video::open(req.video)?;
+            let mut reader = video::Prefetch::new(video::open(req.video)?, 2);
             for k in 0.. {
                 if req.cancel.is_cancelled() {
                     return Err(PipelineError::Cancelled);

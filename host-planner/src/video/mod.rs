@@ -132,6 +132,53 @@ impl Iterator for VideoReader {
     }
 }
 
+/// Frames read ahead on a thread of their own, at most `depth` of them waiting: the decoder
+/// (ffmpeg's process, or the image decoder) works on the next frames while the caller processes
+/// this one, instead of waiting for the caller to read (a pipe holds 64 KiB, a frame 2.7 MB).
+/// Memory: `depth` frames more. Dropping it stops the thread (the decoder is then dropped:
+/// ffmpeg is killed and reaped by the reader's own drop).
+pub struct Prefetch {
+    rx: Option<std::sync::mpsc::Receiver<Result<Frame, VideoError>>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Prefetch {
+    /// Starts reading `reader` ahead.
+    pub fn new(mut reader: VideoReader, depth: usize) -> Self {
+        let (tx, rx) = std::sync::mpsc::sync_channel(depth.max(1));
+        let thread = std::thread::Builder::new()
+            .name("video-prefetch".into())
+            .spawn(move || {
+                for item in reader.by_ref() {
+                    let stop = item.is_err();
+                    if tx.send(item).is_err() || stop {
+                        break;
+                    }
+                }
+            })
+            .ok();
+        Self { rx: Some(rx), thread }
+    }
+}
+
+impl Iterator for Prefetch {
+    type Item = Result<Frame, VideoError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.rx.as_ref()?.recv().ok()
+    }
+}
+
+impl Drop for Prefetch {
+    fn drop(&mut self) {
+        // Closing the channel makes the thread's next send fail: it ends and drops the reader.
+        self.rx = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
 /// Probe a video file or a frame folder (folders at [`DEFAULT_FOLDER_FPS`]).
 pub fn probe(path: impl AsRef<Path>) -> Result<VideoInfo, VideoError> {
     let path = path.as_ref();
