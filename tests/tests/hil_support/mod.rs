@@ -22,25 +22,24 @@ use shared_types::wire::{AuthKey, HEADER_LEN, ReplayGuard, SenderId, frame_len_f
 pub const IFACE: &str = "vcan0";
 pub const KEY_HEX: &str = "8f1e2d3c4b5a69788796a5b4c3d2e1f00f1e2d3c4b5a69788796a5b4c3d2e1f0";
 
-/// The binaries under test, next to this test binary's `deps/` folder (cargo puts every
-/// workspace binary in `target/<profile>/`).
+/// The binary under test, next to this test binary's `deps/` folder (cargo puts every
+/// workspace binary in `target/<profile>/`). The planner side is the host library itself.
 #[derive(Debug, Clone)]
 pub struct Bins {
     pub robot: PathBuf,
-    pub planner: PathBuf,
 }
 
 pub fn bins() -> Result<Bins, String> {
     let exe = std::env::current_exe().map_err(|e| format!("current_exe: {e}"))?;
     let dir = exe.parent().and_then(Path::parent).ok_or("test binary has no target dir")?;
-    let b = Bins { robot: dir.join("dtn-robot"), planner: dir.join("dreamtonav") };
-    let missing: Vec<String> = [&b.robot, &b.planner].iter().filter(|p| !p.exists()).map(|p| p.display().to_string()).collect();
-    if missing.is_empty() {
+    let b = Bins { robot: dir.join("dtn-robot") };
+    if b.robot.exists() {
         Ok(b)
     } else {
         Err(format!(
-            "the HIL suite runs the real binaries and {missing:?} do not exist: build them first with \
-             `cargo build -p robot-runtime -p host-planner --bins` (same CARGO_TARGET_DIR), or run `cargo test --workspace`, which builds them"
+            "the HIL suite runs the real binary and {} does not exist: build it first with \
+             `cargo build -p robot-runtime --bins` (same CARGO_TARGET_DIR), or run `cargo test --workspace`, which builds it",
+            b.robot.display()
         ))
     }
 }
@@ -68,11 +67,11 @@ fn newest(dir: &Path) -> Option<SystemTime> {
     best
 }
 
-/// A warning when a binary is older than its crate's sources (`cargo test -p dtn-tests` does not
-/// rebuild other packages' binaries; `cargo test --workspace` does).
+/// A warning when the binary is older than its crate's sources (`cargo test -p dtn-tests` does
+/// not rebuild other packages' binaries; `cargo test --workspace` does).
 pub fn staleness(b: &Bins) -> Vec<String> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    [(&b.robot, "robot-runtime"), (&b.planner, "host-planner")]
+    [(&b.robot, "robot-runtime")]
         .into_iter()
         .filter_map(|(bin, krate)| {
             let built = std::fs::metadata(bin).ok()?.modified().ok()?;
