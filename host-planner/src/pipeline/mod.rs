@@ -467,7 +467,9 @@ pub fn extract(req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError>
     if req.annotate_video {
         let t = Instant::now();
         if video::ffmpeg_available() {
-            let mut writer = VideoWriter::create(staging.path("annotated.mp4"), w, h, &WriterOptions { fps, ..WriterOptions::default() })?;
+            // x264 "ultrafast": half veryfast's encode time here (a bigger file; a
+            // visualisation, not the product).
+            let mut writer = VideoWriter::create(staging.path("annotated.mp4"), w, h, &WriterOptions { fps, preset: "ultrafast".into(), ..WriterOptions::default() })?;
             timer.add("annotate_encode", t);
             let mut reader = video::Prefetch::new(video::open(req.video)?, 2);
             for k in 0.. {
