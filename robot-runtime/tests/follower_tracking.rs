@@ -1,20 +1,30 @@
 //! Closed-loop tracking on a kinematic plant with an injected clock: straight, arc and S-curve
 //! plans for the differential drive (Regulated Pure Pursuit) and the quadruped (holonomic),
 //! with RMS cross-track error ≤ 0.03 m and final error ≤ 0.02 m; plus stale odometry, cancel,
-//! stop and plan alignment.
+//! stop, plan alignment, and the driver watch (a driver fault or a silent driver ends the plan
+//! for good: the robot moves again only on a new plan).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
 
 use hw_config::RobotConfig;
 use hw_config::profiles;
 use robot_runtime::follower::plant::KinematicPlant;
 use robot_runtime::follower::{Follower, FollowerParams, Se2};
-use shared_types::ipc::{MotionMode, PLAN_CAPACITY, PathPoint, PlanBuffer};
+use robot_runtime::follower::AcceptError;
+use shared_types::faults::Faults;
+use shared_types::ipc::{DriverStatus, MotionMode, PLAN_CAPACITY, PathPoint, PlanBuffer};
 use shared_types::names::PlanId;
-use shared_types::state::FollowState;
+use shared_types::state::{DriverState, FollowState};
 
 const RATE_HZ: f64 = 50.0;
 
+/// The robot file's parameters, without the driver watch (these loops have no driver; the
+/// driver watch has tests of its own below, with [`watched`]).
 fn params(profile: &str) -> FollowerParams {
+    FollowerParams { driver_status_timeout_s: None, ..watched(profile) }
+}
+
+/// The robot file's parameters as the follower process uses them (driver status watched).
+fn watched(profile: &str) -> FollowerParams {
     let cfg = RobotConfig::from_toml_str(profile, "robot.toml").unwrap();
     FollowerParams::from_config(&cfg)
 }
@@ -347,4 +357,203 @@ fn tracking_bounds_hold_with_noisy_delayed_odometry() {
         assert!(rms <= 0.03, "{name}: rms {rms:.4}");
         assert!(final_err <= 0.02, "{name}: final {final_err:.4}");
     }
+}
+
+// ------------------------------------------------------------------ the driver watch
+
+fn driver(state: DriverState, faults: Faults, now_ns: u64) -> DriverStatus {
+    DriverStatus { timestamp_ns: now_ns, state: state as u8, faults: faults.0, battery_v: f32::NAN, ..Default::default() }
+}
+
+/// A follower on a plant at 50 Hz with a manual clock; the driver's status is whatever the test
+/// says (`None`: silent), sent every step.
+struct Loop {
+    f: Follower,
+    plant: KinematicPlant,
+    now: u64,
+    driver: Option<(DriverState, Faults)>,
+}
+
+impl Loop {
+    fn new(profile: &str) -> Self {
+        let p = watched(profile);
+        assert!(p.driver_status_timeout_s.is_some(), "the robot file's follower watches the driver");
+        let mut l = Self { f: Follower::new(p), plant: KinematicPlant::new(ODOM_START, &p), now: 5_000_000_000, driver: None };
+        l.feed();
+        l
+    }
+
+    fn feed(&mut self) {
+        self.f.on_odometry(self.plant.odometry(self.now));
+        if let Some((state, faults)) = self.driver {
+            self.f.on_driver_status(driver(state, faults, self.now));
+        }
+    }
+
+    /// One period: step, drive the plant, advance the clock, deliver the samples.
+    fn step(&mut self) -> (robot_runtime::follower::Command, robot_runtime::follower::Report) {
+        let (cmd, r) = self.f.step(self.now);
+        self.plant.advance(&cmd.to_ipc(), 0.02);
+        self.now += 20_000_000;
+        self.feed();
+        (cmd, r)
+    }
+
+    /// A plan from where the robot is now (the plan frame is the odometry frame here).
+    fn plan_here(&self, id: u32) -> PlanBuffer {
+        let here = self.plant.pose;
+        let mut b = plan(here, &curve(here, 1.0, |_| 0.0), 0.5, 0.01);
+        b.plan_id = id;
+        b
+    }
+
+    /// Runs `n` periods and returns whether any command moved.
+    fn run(&mut self, n: usize) -> bool {
+        (0..n).fold(false, |moved, _| self.step().0.is_moving() || moved)
+    }
+}
+
+/// The HIL bug: the controller's heartbeat is lost mid-plan (the driver reports a fault and
+/// holds zero) while odometry stays fresh; when the heartbeat returns the old plan must not
+/// resume. Only a new plan moves the robot again.
+#[test]
+fn driver_fault_ends_the_plan_and_it_is_not_resumed() {
+    for (name, profile, stop_mode) in
+        [("diff", profiles::ROBOT_UGV_ODRIVE, MotionMode::Stop), ("quad", profiles::ROBOT_GO1, MotionMode::Stand)]
+    {
+        let mut l = Loop::new(profile);
+        l.driver = Some((DriverState::Stopped, Faults::NONE));
+        l.feed();
+        l.f.accept(&plan(PLAN_START, &straight(), 0.5, 0.01), l.now).unwrap();
+        l.driver = Some((DriverState::Ready, Faults::NONE));
+        assert!(l.run(25), "{name}: the plan drives");
+        assert_eq!(l.f.state(), FollowState::Following);
+
+        // Heartbeat lost: the very next step ends the plan with the driver's fault.
+        l.driver = Some((DriverState::Fault, Faults::CONTROLLER_HEARTBEAT_LOST));
+        l.feed();
+        let (cmd, r) = l.step();
+        assert_eq!(r.state, FollowState::Fault, "{name}");
+        assert!(r.faults.contains(Faults::CONTROLLER_HEARTBEAT_LOST), "{name}: {}", r.faults);
+        assert!(!cmd.is_moving(), "{name}");
+        assert_eq!(cmd.mode, stop_mode, "{name}");
+        assert_eq!(r.plan_id, Some(PlanId(7)), "{name}: the host is told which plan ended");
+        assert_eq!(r.to_ipc(&cmd).state, FollowState::Fault as u8);
+        assert!(!l.run(50), "{name}: zero commands while the driver is faulted");
+
+        // The heartbeat returns (odometry fresh all along): still no motion, no plan.
+        l.driver = Some((DriverState::Stopped, Faults::NONE));
+        let pose = l.plant.pose;
+        for _ in 0..150 {
+            let (cmd, r) = l.step();
+            assert!(!cmd.is_moving(), "{name}: the old plan is not resumed");
+            assert_eq!(cmd.mode, stop_mode, "{name}");
+            assert_ne!(r.state, FollowState::Following, "{name}");
+        }
+        let (_, r) = l.step();
+        assert_eq!(r.state, FollowState::Fault, "{name}: the end of plan 7 stays reported");
+        assert!(r.faults.is_empty(), "{name}: the fault itself cleared: {}", r.faults);
+        let still = (l.plant.pose.x - pose.x).hypot(l.plant.pose.y - pose.y);
+        assert!(still < 1e-3, "{name}: moved {still:.4} m after the fault cleared");
+
+        // A new plan drives again, to its goal.
+        l.f.accept(&l.plan_here(8), l.now).unwrap();
+        l.driver = Some((DriverState::Ready, Faults::NONE));
+        assert!(l.run(10), "{name}: a new plan moves the robot");
+        let mut last = l.f.report();
+        for _ in 0..1000 {
+            last = l.step().1;
+            if last.state != FollowState::Following {
+                break;
+            }
+        }
+        assert_eq!(last.state, FollowState::Reached, "{name}: {last:?}");
+        assert_eq!(last.plan_id, Some(PlanId(8)));
+    }
+}
+
+/// A fault that clears again within one period still ends the plan: every status counts.
+#[test]
+fn driver_fault_superseded_within_a_period_still_ends_the_plan() {
+    let mut l = Loop::new(profiles::ROBOT_UGV_ODRIVE);
+    l.driver = Some((DriverState::Ready, Faults::NONE));
+    l.feed();
+    l.f.accept(&plan(PLAN_START, &straight(), 0.5, 0.01), l.now).unwrap();
+    assert!(l.run(25));
+    l.f.on_driver_status(driver(DriverState::Fault, Faults::CONTROLLER_ERROR, l.now));
+    l.f.on_driver_status(driver(DriverState::Ready, Faults::NONE, l.now + 1));
+    let (cmd, r) = l.step();
+    assert_eq!(r.state, FollowState::Fault);
+    assert!(r.faults.contains(Faults::CONTROLLER_ERROR), "{}", r.faults);
+    assert!(!cmd.is_moving());
+    assert!(!l.run(100), "not resumed");
+    assert_ne!(l.f.state(), FollowState::Following);
+}
+
+/// The driver's status is a watchdog: when it stops arriving (odometry still fresh) the plan ends
+/// with `DRIVER_DEAD` after the timeout; when it returns the plan is not resumed.
+#[test]
+fn stale_driver_status_ends_the_plan_and_it_is_not_resumed() {
+    let mut l = Loop::new(profiles::ROBOT_UGV_ODRIVE);
+    let timeout_s = l.f.params().driver_status_timeout_s.unwrap();
+    l.driver = Some((DriverState::Ready, Faults::NONE));
+    l.feed();
+    l.f.accept(&plan(PLAN_START, &straight(), 0.5, 0.01), l.now).unwrap();
+    assert!(l.run(25));
+    let t_silent = l.now;
+    l.driver = None;
+    let mut ended = None;
+    for _ in 0..200 {
+        let (cmd, r) = l.step();
+        if r.state != FollowState::Following {
+            assert_eq!(r.state, FollowState::Fault);
+            assert!(r.faults.contains(Faults::DRIVER_DEAD), "{}", r.faults);
+            assert!(!cmd.is_moving());
+            ended = Some((l.now - 20_000_000 - t_silent) as f64 * 1e-9);
+            break;
+        }
+        assert!(cmd.is_moving() || r.progress > 0.9, "still following while the status is fresh");
+    }
+    let after = ended.expect("the plan ended when the driver went silent");
+    assert!((after - timeout_s).abs() <= 0.021 + 1e-9, "ended {after:.3} s after the last status (timeout {timeout_s} s)");
+    assert!(!l.run(50), "zero while the driver is silent");
+    // The driver is back: nothing moves, the fault clears, the plan stays ended.
+    l.driver = Some((DriverState::Stopped, Faults::NONE));
+    assert!(!l.run(150));
+    let r = l.f.report();
+    assert_eq!(r.state, FollowState::Fault);
+    assert!(r.faults.is_empty(), "{}", r.faults);
+    // A new plan drives.
+    l.f.accept(&l.plan_here(9), l.now).unwrap();
+    l.driver = Some((DriverState::Ready, Faults::NONE));
+    assert!(l.run(10));
+    assert_eq!(l.f.state(), FollowState::Following);
+}
+
+/// A plan is not taken on while the driver is faulted, off or silent (or never heard from).
+#[test]
+fn plan_is_not_taken_on_while_the_driver_is_not_ready() {
+    let cases = [
+        (None, Faults::DRIVER_DEAD),
+        (Some((DriverState::Fault, Faults::CONTROLLER_HEARTBEAT_LOST)), Faults::CONTROLLER_HEARTBEAT_LOST),
+        (Some((DriverState::Off, Faults::NONE)), Faults::DRIVER_DEAD),
+    ];
+    for (status, want) in cases {
+        let mut l = Loop::new(profiles::ROBOT_UGV_ODRIVE);
+        l.driver = status;
+        l.feed();
+        let err = l.f.accept(&plan(PLAN_START, &straight(), 0.5, 0.01), l.now).unwrap_err();
+        assert_eq!(err, AcceptError::DriverNotReady(want), "{status:?}");
+        let (cmd, r) = l.step();
+        assert!(!cmd.is_moving());
+        assert_eq!(r.state, FollowState::Fault);
+        assert_eq!(r.plan_id, Some(PlanId(7)));
+        assert!(r.faults.contains(want), "{status:?}: {}", r.faults);
+    }
+    // A stale status counts as silent.
+    let mut l = Loop::new(profiles::ROBOT_UGV_ODRIVE);
+    l.f.on_driver_status(driver(DriverState::Ready, Faults::NONE, l.now));
+    l.now += 2_000_000_000;
+    l.feed();
+    assert_eq!(l.f.accept(&plan(PLAN_START, &straight(), 0.5, 0.01), l.now), Err(AcceptError::DriverNotReady(Faults::DRIVER_DEAD)));
 }

@@ -3,12 +3,13 @@
 //! bad tag, replay, oversize, out-of-bounds and too many waypoints, far start, speed, length,
 //! wrong robot and unknown cancel are refused with the right reason — and while only refused
 //! plans were sent, not one non-zero velocity command was published. Connection limit and a
-//! stalled client do not block others.
+//! stalled client do not block others. A driver fault mid-plan (a lost controller heartbeat)
+//! ends the plan with the fault in the status, and the plan is not resumed when it clears.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -19,6 +20,7 @@ use robot_runtime::follower::{FollowerParams, Se2};
 use robot_runtime::gateway::{self, GatewayOptions};
 use robot_runtime::ipc::{IpcContext, IpcSettings, Topic};
 use serde::Serialize;
+use shared_types::faults::Faults;
 use shared_types::ipc::{DriverStatus, Odometry, VelocityCommand};
 use shared_types::names::{PlanId, RobotName};
 use shared_types::planner_to_robot::{
@@ -40,9 +42,11 @@ fn cfg(max_clients: u32) -> RobotConfig {
 }
 
 /// A simulated driver: integrates commands on a kinematic plant, publishes odometry at 100 Hz
-/// and status at 10 Hz, and records every command it receives.
+/// and status at 10 Hz, and records every command it receives. With fault bits set (`faults`)
+/// it reports `Fault` and holds zero, as the real driver does.
 struct FakeDriver {
     stop: Arc<AtomicBool>,
+    faults: Arc<AtomicU32>,
     commands: Arc<Mutex<Vec<VelocityCommand>>>,
     join: Option<std::thread::JoinHandle<()>>,
 }
@@ -51,7 +55,8 @@ impl FakeDriver {
     fn start(settings: &IpcSettings, cfg: &RobotConfig, start: Se2) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let commands = Arc::new(Mutex::new(Vec::new()));
-        let (s, c, st, cmds) = (settings.clone(), cfg.clone(), stop.clone(), commands.clone());
+        let faults = Arc::new(AtomicU32::new(0));
+        let (s, c, st, cmds, fl) = (settings.clone(), cfg.clone(), stop.clone(), commands.clone(), faults.clone());
         let join = std::thread::spawn(move || {
             let ctx = IpcContext::open("fake_driver", &s).unwrap();
             let sub = ctx.subscriber::<VelocityCommand>(Topic::Cmd).unwrap();
@@ -66,18 +71,24 @@ impl FakeDriver {
                     cmd = v;
                 })
                 .unwrap();
-                plant.advance(&cmd, 0.01);
+                let f = fl.load(Ordering::Relaxed);
+                let (state, held) = if f == 0 { (DriverState::Ready, cmd) } else { (DriverState::Fault, VelocityCommand::default()) };
+                plant.advance(&held, 0.01);
                 let now = MonotonicClock.now_ns();
                 odom.publish(plant.odometry(now), now).unwrap();
                 if i.is_multiple_of(10) {
-                    let d = DriverStatus { state: DriverState::Ready as u8, battery_v: f32::NAN, ..Default::default() };
+                    let d = DriverStatus { state: state as u8, faults: f, battery_v: f32::NAN, ..Default::default() };
                     status.publish(d, now).unwrap();
                 }
                 i += 1;
                 std::thread::sleep(Duration::from_millis(10));
             }
         });
-        Self { stop, commands, join: Some(join) }
+        Self { stop, faults, commands, join: Some(join) }
+    }
+
+    fn set_faults(&self, f: Faults) {
+        self.faults.store(f.0, Ordering::Relaxed);
     }
 
     fn any_nonzero(&self) -> bool {
@@ -397,4 +408,64 @@ fn connection_limit_and_stalled_clients_do_not_block_others() {
     assert!(matches!(again.next_reply(), RobotMessage::Pong(p) if p.nonce == 6));
     let counters = robot.gateway.as_ref().unwrap().counters();
     assert!(counters.refused_connections.load(Ordering::Relaxed) >= 1);
+}
+
+/// The follower watches the driver: a fault mid-plan (odometry fresh all along) ends the plan
+/// with the fault in the status; when it clears the robot stays put until a new plan.
+#[test]
+fn driver_fault_ends_the_plan_and_it_is_not_resumed() {
+    let cfg = cfg(4);
+    let robot = Robot::start("driverfault", &cfg, GatewayOptions::default());
+    let mut c = Client::connect(robot.addr(), &KEY);
+    c.send(&PlannerMessage::Plan(straight_plan(21, "ugv-odrive", (0.0, 0.0), 2.0, 300)));
+    assert_eq!(c.result(), AckResult::Accepted);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let st = c.next_status();
+        if st.state == FollowState::Following && st.progress > 0.1 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "never under way: {st:?}");
+    }
+    robot.driver.set_faults(Faults::CONTROLLER_HEARTBEAT_LOST);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let st = loop {
+        let st = c.next_status();
+        if st.state != FollowState::Following {
+            break st;
+        }
+        assert!(Instant::now() < deadline, "the plan went on through the driver fault: {st:?}");
+    };
+    assert_eq!(st.state, FollowState::Fault, "{st:?}");
+    assert_eq!(st.plan_id, Some(PlanId(21)));
+    assert!(st.faults.contains(Faults::CONTROLLER_HEARTBEAT_LOST), "{st:?}");
+    // Give the last in-flight command a moment, then count from here: nothing but zeros.
+    std::thread::sleep(Duration::from_millis(200));
+    let from = robot.driver.count();
+    robot.driver.set_faults(Faults::NONE);
+    let until = Instant::now() + Duration::from_secs(2);
+    let mut cleared = false;
+    while Instant::now() < until {
+        let st = c.next_status();
+        assert_ne!(st.state, FollowState::Following, "resumed after the fault cleared: {st:?}");
+        cleared |= st.faults.is_empty() && st.driver == DriverState::Ready;
+    }
+    assert!(cleared, "the driver fault cleared");
+    let after: Vec<VelocityCommand> = robot.driver.commands.lock().unwrap()[from..].to_vec();
+    assert!(after.len() > 20, "the follower kept publishing ({} commands)", after.len());
+    assert!(after.iter().all(|v| v.vx_m_s == 0.0 && v.vy_m_s == 0.0 && v.yaw_rate_rad_s == 0.0), "a non-zero command after the fault");
+    // A new plan (from where the robot stopped) is driven to its end.
+    let st = c.next_status();
+    let start = (f64::from(st.pose.x_m), f64::from(st.pose.y_m));
+    c.send(&PlannerMessage::Plan(straight_plan(22, "ugv-odrive", start, 0.4, 300)));
+    assert_eq!(c.result(), AckResult::Accepted);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let st = c.next_status();
+        if st.plan_id == Some(PlanId(22)) && st.state == FollowState::Reached {
+            break;
+        }
+        assert!(!(st.plan_id == Some(PlanId(22)) && matches!(st.state, FollowState::Aborted | FollowState::Fault)), "{st:?}");
+        assert!(Instant::now() < deadline, "the new plan never reached: {st:?}");
+    }
 }

@@ -13,6 +13,15 @@
 //! `safety.odometry_timeout_s` the follower stops (state [`FollowState::Fault`], fault
 //! `ODOMETRY_STALE`).
 //!
+//! **Driver watch.** The driver's status (`dtn/driver_status`) is a watchdog too: when it is
+//! older than `driver_status_timeout_s` (fault `DRIVER_DEAD`) or the driver reports
+//! [`DriverState::Fault`] or [`DriverState::Off`] (its fault bits, e.g.
+//! `CONTROLLER_HEARTBEAT_LOST`), the active plan ends in [`FollowState::Fault`] with those bits
+//! in the report, the follower commands a stop, and a plan is not taken on. The driver holds
+//! zero while it is faulted; when the fault clears the follower stays where it is (no plan):
+//! the robot moves again only on a new plan. Every fault status received counts, even one
+//! superseded within a period (see [`Follower::on_driver_status`]).
+//!
 //! **Control.** Differential drive: Regulated Pure Pursuit (Macenski et al. 2023, as in Nav2):
 //! lookahead `clamp(|v| · lookahead_time_s, lookahead_min_m, lookahead_max_m)` along the path
 //! from the closest point (extended past the goal so steering stays calm at the end), curvature
@@ -35,9 +44,9 @@ use hw_config::RobotConfig;
 use hw_config::robot::Platform;
 use shared_types::faults::Faults;
 use shared_types::geometry::wrap_angle_rad;
-use shared_types::ipc::{FollowerStatus, MotionMode, Odometry, PlanBuffer, VelocityCommand};
+use shared_types::ipc::{DriverStatus, FollowerStatus, MotionMode, Odometry, PlanBuffer, VelocityCommand};
 use shared_types::names::PlanId;
-use shared_types::state::FollowState;
+use shared_types::state::{DriverState, FollowState};
 
 pub use path::{Path, Projection, Se2};
 
@@ -76,6 +85,10 @@ pub struct FollowerParams {
     pub abort_off_path_m: f64,
     /// Pose samples older than this are stale, s.
     pub pose_timeout_s: f64,
+    /// Driver status older than this ends the plan (`DRIVER_DEAD`), s; `None`: the driver is
+    /// not watched (a closed loop on a plant with no driver). From a robot file it is the
+    /// gateway's status freshness, so both call the same driver dead.
+    pub driver_status_timeout_s: Option<f64>,
     /// Largest forward speed, m/s.
     pub max_linear_m_s: f64,
     /// Largest yaw rate, rad/s.
@@ -106,6 +119,7 @@ impl FollowerParams {
             curvature_min_radius_m: f.curvature_min_radius_m,
             abort_off_path_m: f.abort_off_path_m,
             pose_timeout_s: cfg.safety.odometry_timeout_s,
+            driver_status_timeout_s: Some(crate::gateway::validate::Freshness::from_config(cfg).status_s),
             max_linear_m_s: l.max_linear_m_s,
             max_angular_rad_s: l.max_angular_rad_s,
             max_accel_m_s2: l.max_accel_m_s2,
@@ -202,6 +216,9 @@ pub enum AcceptError {
     /// The plan holds no usable point.
     #[error("plan has no usable points")]
     EmptyPlan,
+    /// The driver is faulted, off or silent (the faults say which).
+    #[error("driver not ready: {0}")]
+    DriverNotReady(Faults),
 }
 
 #[derive(Debug, Clone)]
@@ -225,6 +242,9 @@ pub struct Follower {
     last_plan: Option<PlanId>,
     odom: Option<Odometry>,
     external: Option<Odometry>,
+    driver: Option<DriverStatus>,
+    /// Fault bits of every faulted driver status received since the last step.
+    driver_latched: Faults,
     cmd: Command,
     last_step_ns: Option<u64>,
     report: Report,
@@ -240,6 +260,8 @@ impl Follower {
             last_plan: None,
             odom: None,
             external: None,
+            driver: None,
+            driver_latched: Faults::NONE,
             cmd: Command::default(),
             last_step_ns: None,
             report: Report {
@@ -283,6 +305,27 @@ impl Follower {
         }
     }
 
+    /// A driver status. Call it for every sample received (not only the newest): a fault that
+    /// clears again before the next step still ends the plan.
+    pub fn on_driver_status(&mut self, status: DriverStatus) {
+        self.driver_latched = self.driver_latched.with(driver_status_faults(&status));
+        if self.driver.is_none_or(|d| status.timestamp_ns >= d.timestamp_ns) {
+            self.driver = Some(status);
+        }
+    }
+
+    /// What keeps the driver from executing a plan now (none when it is not watched).
+    fn driver_faults(&self, now_ns: u64) -> Faults {
+        let Some(timeout_s) = self.params.driver_status_timeout_s else {
+            return Faults::NONE;
+        };
+        let current = match self.driver {
+            Some(d) if (now_ns.saturating_sub(d.timestamp_ns) as f64 * 1e-9) <= timeout_s => driver_status_faults(&d),
+            _ => Faults::DRIVER_DEAD,
+        };
+        current.with(self.driver_latched)
+    }
+
     fn fresh(&self, sample: Option<Odometry>, now_ns: u64) -> Option<Odometry> {
         let s = sample?;
         let age = now_ns.saturating_sub(s.timestamp_ns) as f64 * 1e-9;
@@ -292,6 +335,12 @@ impl Follower {
     /// Takes on a plan (replacing any active one), aligning it with the fresh pose sources.
     pub fn accept(&mut self, plan: &PlanBuffer, now_ns: u64) -> Result<(), AcceptError> {
         let start = Se2::from_pose(&plan.start);
+        let driver = self.driver_faults(now_ns);
+        if !driver.is_empty() {
+            self.last_plan = Some(plan.plan_id());
+            self.enter(FollowState::Fault);
+            return Err(AcceptError::DriverNotReady(driver));
+        }
         let odom = self.fresh(self.odom, now_ns);
         let ext = self.fresh(self.external, now_ns);
         if odom.is_none() && ext.is_none() {
@@ -366,6 +415,9 @@ impl Follower {
         if odom.is_none() && ext.is_none() {
             faults = Faults(faults.0 | Faults::ODOMETRY_STALE.0);
         }
+        let driver = self.driver_faults(now_ns);
+        self.driver_latched = Faults::NONE;
+        faults = faults.with(driver);
 
         let mut report = Report {
             state: self.state,
@@ -383,6 +435,15 @@ impl Follower {
             self.report = report;
             return (self.cmd, report);
         };
+
+        // The driver faulted, stopped or went silent: the plan ends here, it is not resumed.
+        if !driver.is_empty() {
+            self.enter(FollowState::Fault);
+            self.cmd = self.stop_command();
+            report.state = self.state;
+            self.report = report;
+            return (self.cmd, report);
+        }
 
         // Pose in the plan frame: a fresh, aligned external pose first, then odometry.
         let pose = match (ext, active.plan_from_external, odom, active.plan_from_odom) {
@@ -450,6 +511,18 @@ impl Follower {
         report.state = self.state;
         self.report = report;
         (cmd, report)
+    }
+}
+
+/// The faults a driver status reports that keep it from executing a plan: its fault bits when
+/// it is [`DriverState::Fault`] or [`DriverState::Off`] (`CONTROLLER_ERROR` / `DRIVER_DEAD` when
+/// it gives none), none otherwise (the gateway's rule for refusing a plan).
+fn driver_status_faults(d: &DriverStatus) -> Faults {
+    match d.state() {
+        DriverState::Fault if d.faults().is_empty() => Faults::CONTROLLER_ERROR,
+        DriverState::Off if d.faults().is_empty() => Faults::DRIVER_DEAD,
+        DriverState::Fault | DriverState::Off => d.faults(),
+        _ => Faults::NONE,
     }
 }
 

@@ -1,7 +1,8 @@
 //! The follower process: the pure [`Follower`] on a fixed-rate loop over IPC.
 //!
 //! Each period (the robot file's `follower.rate_hz`, 50–100 Hz): drain `dtn/control` and
-//! `dtn/plan`, take the newest `dtn/odom` and `dtn/pose`, step, publish one `dtn/cmd` (a stop
+//! `dtn/driver_status` (every driver status counts: a fault ends the plan), take the newest
+//! `dtn/odom`, `dtn/pose` and `dtn/plan`, step, publish one `dtn/cmd` (a stop
 //! when idle, so the driver's watchdog sees a live follower) and one `dtn/follower_status`.
 //! The loop sleeps to absolute `CLOCK_MONOTONIC` deadlines (a timerfd in the same wait as the
 //! event listeners, see [`crate::realtime`]), so it neither drifts nor rounds its sleep to
@@ -15,7 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use hw_config::RobotConfig;
-use shared_types::ipc::{Control, ControlRequest, FollowerStatus, Odometry, PlanBuffer, VelocityCommand};
+use shared_types::ipc::{Control, ControlRequest, DriverStatus, FollowerStatus, Odometry, PlanBuffer, VelocityCommand};
 use shared_types::names::PlanId;
 
 use super::{Follower, FollowerParams};
@@ -68,6 +69,7 @@ pub fn run_with(
     let control = ctx.subscriber::<Control>(Topic::Control)?;
     let odom = ctx.subscriber::<Odometry>(Topic::Odom)?;
     let pose = ctx.subscriber::<Odometry>(Topic::Pose)?;
+    let driver = ctx.subscriber::<DriverStatus>(Topic::DriverStatus)?;
     let mut cmd_pub = ctx.publisher::<VelocityCommand>(Topic::Cmd)?;
     let mut status_pub = ctx.publisher::<FollowerStatus>(Topic::FollowerStatus)?;
 
@@ -103,6 +105,8 @@ pub fn run_with(
                 ControlRequest::None => {}
             }
         }
+        // Before a plan, so a plan is never taken on over a driver fault already received.
+        driver.drain(|d| follower.on_driver_status(d))?;
         if let Some(o) = odom.take_latest()? {
             follower.on_odometry(o);
         }
@@ -151,6 +155,7 @@ pub fn run_with(
     cmd_pub.publish(VelocityCommand::stop(0, 0), clock.now_ns())?;
     // A dropped publisher's unread samples may go with it: give the driver a moment to read it.
     std::thread::sleep(Duration::from_millis(30));
-    tracing::info!(?stats, plan_counters = ?plans.counters(), odom_counters = ?odom.counters(), "follower stopped");
+    tracing::info!(?stats, plan_counters = ?plans.counters(), odom_counters = ?odom.counters(),
+        driver_status_counters = ?driver.counters(), "follower stopped");
     Ok(stats)
 }
