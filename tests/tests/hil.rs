@@ -11,7 +11,8 @@
 //! and AgileX CAN, judged by the simulator's true path; the bus read back by cantools; and the
 //! faults (kill -9 of the follower and of the driver, the interface going down, a lost
 //! controller heartbeat, a flooding node, refused plans), each ending with the robot stopped
-//! and the host told why. Figures are printed as `HIL-FIGURE:` lines.
+//! and the host told why; where the fault clears (driver restarted, interface up, heartbeat
+//! back) the robot stays still until a new plan, which it then drives. Figures are printed as `HIL-FIGURE:` lines.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
 
 mod hil_support;
@@ -435,16 +436,31 @@ fn case_fault_heartbeat_lost() {
     wait_cruising(&rig, &mut link, 51);
     let t_hb = unix_now();
     kill(rig.sim_pid(), nix::sys::signal::Signal::SIGUSR1); // the simulated ODrive stops its heartbeats (encoders go on)
-    let seen = rig.watch_until(&mut link, "CONTROLLER_HEARTBEAT_LOST, driver Fault", Duration::from_secs(15), |s| {
-        s.faults.contains(Faults::CONTROLLER_HEARTBEAT_LOST) && s.driver == DriverState::Fault
+    let seen = rig.watch_until(&mut link, "CONTROLLER_HEARTBEAT_LOST, driver Fault, plan 51 ended", Duration::from_secs(15), |s| {
+        s.faults.contains(Faults::CONTROLLER_HEARTBEAT_LOST) && s.driver == DriverState::Fault && s.state != FollowState::Following
     });
     figure(rig.case, "host told (s after the last heartbeat)", format!("{:.2}", unix_now() - t_hb));
-    println!("status: {:?}", seen.last().unwrap());
+    let st = *seen.last().unwrap();
+    println!("status: {st:?}");
+    // Odometry stayed fresh: the follower ended the plan because the driver faulted.
+    assert_eq!((st.plan_id, st.state), (Some(shared_types::names::PlanId(51)), FollowState::Fault), "{st:?}");
     std::thread::sleep(Duration::from_secs(2));
-    let t_end = unix_now();
-    // End the plan from the host before the heartbeats return.
-    let mut l = rig.link();
-    assert_eq!(l.stop(Duration::from_secs(10)).unwrap().result, AckResult::Accepted);
+    // The heartbeats return; nobody touches the plan from the host. The robot must not resume it.
+    let t_back = unix_now();
+    kill(rig.sim_pid(), nix::sys::signal::Signal::SIGUSR1);
+    let seen = rig.watch_until(&mut link, "the heartbeat back: driver stopped, no faults", Duration::from_secs(30), |s| {
+        s.driver == DriverState::Stopped && s.faults.is_empty()
+    });
+    figure(rig.case, "driver recovered (s after the heartbeats returned)", format!("{:.2}", unix_now() - t_back));
+    assert!(seen.iter().all(|s| s.state != FollowState::Following), "the old plan resumed: {:?}", seen.last());
+    let seen = rig.watch_until(&mut link, "2 s of status after the recovery", Duration::from_secs(10), |_| unix_now() > t_back + 2.5);
+    assert!(seen.iter().all(|s| s.state != FollowState::Following && s.speed_m_s == 0.0), "the old plan resumed: {:?}", seen.last());
+    let t_new = unix_now();
+    // A new plan is driven.
+    let (mut link2, accepted) = rig.send_plan(&plan(Base::Odrive, 52, &path_points(0.5, 0.0, 0.0), 0.3));
+    let (st2, ended) = rig.run_to_end(&mut link2, 52, Duration::from_secs(60));
+    assert_eq!(st2.state, FollowState::Reached, "a plan after the heartbeat returned: {st2:?}");
+    std::thread::sleep(Duration::from_secs(1));
     let truth = rig.finish();
     let stop = true_stop_time(&truth, t_hb).expect("the robot stops") - t_hb;
     let hb = cfg.safety.heartbeat_timeout_s;
@@ -453,7 +469,15 @@ fn case_fault_heartbeat_lost() {
     let frames = decode_bus(&Base::Odrive.dbc(), &rig.candump_log, &[0x00D, 0x02D]);
     let zero_from = frames.iter().filter(|f| f.t > t_hb).find(|f| f.get("Input_Vel") == 0.0).expect("zero set-points").t - t_hb;
     figure(rig.case, "zero set-points on the bus (s after the last heartbeat)", format!("{zero_from:.3}"));
-    assert!(frames.iter().filter(|f| f.t > t_hb + zero_from + 0.05 && f.t < t_end).all(|f| f.get("Input_Vel") == 0.0), "set-points stay zero while the heartbeat is lost");
+    assert!(frames.iter().filter(|f| f.t > t_hb + zero_from + 0.05 && f.t < t_back).all(|f| f.get("Input_Vel") == 0.0), "set-points stay zero while the heartbeat is lost");
+    let after_back: Vec<&BusFrame> = frames.iter().filter(|f| f.t > t_back && f.t < accepted).collect();
+    figure(rig.case, "set-points between the heartbeat's return and the new plan", format!("{} (all zero: {})", after_back.len(), after_back.iter().all(|f| f.get("Input_Vel") == 0.0)));
+    assert!(after_back.iter().all(|f| f.get("Input_Vel") == 0.0), "a non-zero set-point after the heartbeat returned, before a new plan");
+    let still = displacement(&truth, t_hb + stop, t_new);
+    figure(rig.case, "motion between the stop and the new plan (m)", format!("{still:.4}"));
+    assert!(still < 0.01, "the robot moved {still:.3} m before a new plan");
+    let moved = displacement(&truth, accepted, ended + 0.5);
+    assert!((moved - 0.5).abs() < 0.05, "the plan after the heartbeat returned drove {moved:.3} m");
 }
 
 #[test]
