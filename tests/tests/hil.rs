@@ -470,9 +470,11 @@ fn case_fault_heartbeat_lost() {
     let zero_from = frames.iter().filter(|f| f.t > t_hb).find(|f| f.get("Input_Vel") == 0.0).expect("zero set-points").t - t_hb;
     figure(rig.case, "zero set-points on the bus (s after the last heartbeat)", format!("{zero_from:.3}"));
     assert!(frames.iter().filter(|f| f.t > t_hb + zero_from + 0.05 && f.t < t_back).all(|f| f.get("Input_Vel") == 0.0), "set-points stay zero while the heartbeat is lost");
-    let after_back: Vec<&BusFrame> = frames.iter().filter(|f| f.t > t_back && f.t < accepted).collect();
-    figure(rig.case, "set-points between the heartbeat's return and the new plan", format!("{} (all zero: {})", after_back.len(), after_back.iter().all(|f| f.get("Input_Vel") == 0.0)));
-    assert!(after_back.iter().all(|f| f.get("Input_Vel") == 0.0), "a non-zero set-point after the heartbeat returned, before a new plan");
+    // Up to the moment the new plan is sent (the follower starts it before the ack is back).
+    let after_back: Vec<&BusFrame> = frames.iter().filter(|f| f.t > t_back && f.t < t_new).collect();
+    let first_moving = after_back.iter().find(|f| f.get("Input_Vel") != 0.0).map(|f| (f.t - t_new, f.get("Input_Vel")));
+    figure(rig.case, "set-points between the heartbeat's return and the new plan", format!("{} (first non-zero, s before the new plan, value: {first_moving:?})", after_back.len()));
+    assert!(first_moving.is_none(), "a non-zero set-point after the heartbeat returned, before a new plan: {first_moving:?}");
     let still = displacement(&truth, t_hb + stop, t_new);
     figure(rig.case, "motion between the stop and the new plan (m)", format!("{still:.4}"));
     assert!(still < 0.01, "the robot moved {still:.3} m before a new plan");
