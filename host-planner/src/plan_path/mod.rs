@@ -182,6 +182,13 @@ impl Ord for Open {
     }
 }
 
+/// How much longer than the way with the exact inflation the way with the search margin may be.
+const DETOUR_RATIO: f64 = 1.25;
+
+fn polyline_length(p: &[[f64; 2]]) -> f64 {
+    p.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum()
+}
+
 /// Plan a smoothed collision-free polyline from `req.start` to `req.goal` (both included).
 pub fn plan(req: &PlanRequest<'_>, cfg: &PlannerConfig) -> Result<Vec<[f64; 2]>, PlanError> {
     let (s, g) = (req.start, req.goal);
@@ -200,13 +207,16 @@ pub fn plan(req: &PlanRequest<'_>, cfg: &PlannerConfig) -> Result<Vec<[f64; 2]>,
     let (x0, y0) = (lo[0] - cfg.margin_m, lo[1] - cfg.margin_m);
     let nx = (((hi[0] - lo[0]) + 2.0 * cfg.margin_m) / res).ceil() as usize + 1;
     let ny = (((hi[1] - lo[1]) + 2.0 * cfg.margin_m) / res).ceil() as usize + 1;
-    // Search with the extra margin; fall back to the exact inflation if that closes the way.
-    let mut grid = Grid { extra: cfg.search_margin_m, x0, y0, res, nx, ny, blocked: vec![false; nx * ny], req };
+    // Search with the extra margin and with the exact inflation: the roomier way unless it is a
+    // detour (longer than DETOUR_RATIO times the tight way), the tight way if the margin closes it.
+    let mut grid = Grid { extra: 0.0, x0, y0, res, nx, ny, blocked: vec![false; nx * ny], req };
+    let tight = search(&mut grid, s, g, cfg.side_penalty).ok_or(no_path)?;
+    grid.extra = cfg.search_margin_m;
     let raw = match search(&mut grid, s, g, cfg.side_penalty) {
-        Some(r) => r,
-        None => {
+        Some(roomy) if polyline_length(&roomy) <= DETOUR_RATIO * polyline_length(&tight) => roomy,
+        _ => {
             grid.extra = 0.0;
-            search(&mut grid, s, g, cfg.side_penalty).ok_or(no_path)?
+            tight
         }
     };
     // String pulling: keep a point only when the straight segment past it would collide.
