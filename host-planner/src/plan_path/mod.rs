@@ -50,7 +50,9 @@ pub struct PlannerConfig {
     /// Chaikin rounds at most.
     pub smoothing_rounds: usize,
     /// Extra inflation for the grid search only, m: room for the smoothing to cut corners
-    /// (smoothed curves are checked against the exact inflation).
+    /// (smoothed curves are checked against the exact inflation). The way found with it is
+    /// taken unless it is more than 1.25x as long as the way with the exact inflation (a
+    /// detour round a gap the margin closes) or there is none.
     pub search_margin_m: f64,
 }
 
@@ -540,6 +542,20 @@ mod tests {
             let last = traj.last().unwrap();
             assert!((last.x - 4.0).abs() < 1e-9 && last.yaw.abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn takes_a_narrow_gap_rather_than_a_long_way_round_that_keeps_the_search_margin() {
+        // Two walls leave a 0.1 m corridor for the robot's centre: open with the exact
+        // inflation, closed by the search margin, whose way round the walls is 1.6x as long.
+        let wall = |y: f64| Obstacle { footprint: Footprint::Rect { centre: [2.0, y], half_depth_m: 0.1, half_width_m: 1.0, yaw_rad: 0.0 }, clearance_m: 0.0, label: "wall".into() };
+        let obstacles = [wall(1.25), wall(-1.25)];
+        let all = |_: [f64; 2]| true;
+        let req = PlanRequest { start: [0.0, 0.0], goal: [4.0, 0.0], obstacles: &obstacles, half_width_m: 0.2, side: 0.0, in_bounds: &all };
+        let path = plan(&req, &PlannerConfig { margin_m: 2.0, ..PlannerConfig::default() }).unwrap();
+        let widest = path.iter().map(|p| p[1].abs()).fold(0.0, f64::max);
+        assert!(widest < 0.05 + 1e-9, "went the long way round (|y| up to {widest:.2} m): {path:?}");
+        assert!(polyline_length(&path) < 4.01);
     }
 
     #[test]
