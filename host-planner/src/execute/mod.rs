@@ -45,6 +45,7 @@ use shared_types::robot_to_planner::{AckResult, Status};
 use shared_types::state::FollowState;
 use shared_types::wire::SenderId;
 
+use crate::geometry::polyline;
 use crate::link::{load_key, LinkError, RobotLink};
 use crate::report::plot::{render_plot, Series};
 
@@ -302,22 +303,6 @@ fn read_truth(path: &Path) -> Result<Vec<(f64, f64, f64, f64)>, ExecuteError> {
     Ok(out)
 }
 
-/// Distance from `p` to the polyline `path`, m.
-fn distance_to_path(p: (f64, f64), path: &[(f64, f64)]) -> f64 {
-    if path.len() == 1 {
-        return (p.0 - path[0].0).hypot(p.1 - path[0].1);
-    }
-    path.windows(2)
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-            let l2 = dx * dx + dy * dy;
-            let t = if l2 > 0.0 { (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
-            (p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy)
-        })
-        .fold(f64::INFINITY, f64::min)
-}
-
 fn unix_now_s() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
 }
@@ -538,7 +523,7 @@ fn compare(plan: &Plan, rows: &[(f64, f64, f64, f64)], accepted_unix_s: f64, end
         .collect();
     let Some(last) = out.last() else { return Err(bad("no true pose after the plan was accepted")) };
     let planned = planned_path(plan);
-    let d: Vec<f64> = out.iter().map(|r| distance_to_path((r.1, r.2), &planned)).collect();
+    let d: Vec<f64> = out.iter().map(|r| polyline::distance_to((r.1, r.2), &planned)).collect();
     let rms = (d.iter().map(|v| v * v).sum::<f64>() / d.len() as f64).sqrt();
     let max = d.iter().copied().fold(0.0, f64::max);
     let goal = planned.last().copied().unwrap_or((sx, sy));
@@ -556,13 +541,5 @@ mod tests {
         let t = loopback_text(original, "[driver]\nprotocol = \"odrive-serial\"\n", "127.0.0.1:9", Path::new("/tmp/k"));
         assert!(!t.contains("can0") && t.contains("odrive-serial"));
         assert!(t.contains("listen = \"127.0.0.1:9\"") && t.contains("key_file = \"/tmp/k\"") && t.contains("max_clients = 4"));
-    }
-
-    #[test]
-    fn distance_to_a_polyline() {
-        let p = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)];
-        assert!((distance_to_path((0.5, 0.2), &p) - 0.2).abs() < 1e-12);
-        assert!((distance_to_path((1.3, 0.5), &p) - 0.3).abs() < 1e-12);
-        assert!((distance_to_path((-1.0, 0.0), &p) - 1.0).abs() < 1e-12);
     }
 }

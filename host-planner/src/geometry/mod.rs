@@ -22,6 +22,7 @@ pub mod homography;
 pub mod ippe;
 pub mod lm;
 pub mod plan_frame;
+pub mod polyline;
 pub mod ransac;
 
 pub use camera::{Camera, CameraError, Distortion, ResizeCrop};

@@ -24,6 +24,7 @@
 use shared_types::names::{PlanId, RobotName};
 use shared_types::planner_to_robot::{Plan, PlanFrame, PlanFrameKind, PoseMm, Waypoint};
 use shared_types::wire::ValidationError;
+use crate::geometry::polyline;
 
 /// Limits the speed profile respects.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -260,7 +261,7 @@ pub fn build_path(trajectory: &[(f64, f64)], limits: &SpeedLimits, settings: &Pa
     if pts.len() < 2 {
         return Err(PathError::TooFewPoints { actual: pts.len() });
     }
-    let length = polyline_length(&pts);
+    let length = polyline::length(pts.iter().copied());
     if length < settings.min_length_m {
         return Err(PathError::TooShort { length_m: length, min_m: settings.min_length_m });
     }
@@ -305,10 +306,6 @@ pub fn build_path(trajectory: &[(f64, f64)], limits: &SpeedLimits, settings: &Pa
 
 fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
     (a.0 - b.0).hypot(a.1 - b.1)
-}
-
-fn polyline_length(p: &[(f64, f64)]) -> f64 {
-    p.windows(2).map(|w| dist(w[0], w[1])).sum()
 }
 
 fn cumulative(p: &[(f64, f64)]) -> Vec<f64> {

@@ -25,6 +25,7 @@ use std::f64::consts::PI;
 
 use hw_config::robot::Limits;
 
+use crate::geometry::polyline;
 use crate::scene::Footprint;
 
 /// An obstacle for the planner.
@@ -188,7 +189,7 @@ impl Ord for Open {
 const DETOUR_RATIO: f64 = 1.25;
 
 fn polyline_length(p: &[[f64; 2]]) -> f64 {
-    p.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum()
+    polyline::length(p.iter().map(|q| (q[0], q[1])))
 }
 
 /// Plan a smoothed collision-free polyline from `req.start` to `req.goal` (both included).

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use host_planner::geometry::polyline;
 use host_planner::link::RobotLink;
 use shared_types::names::{PlanId, RobotName};
 use shared_types::planner_to_robot::{Plan, PlanFrame, PlanFrameKind, PlannerMessage, PoseMm, Waypoint};
@@ -207,28 +208,16 @@ pub fn relative_to(origin: &TruthRow, x: f64, y: f64) -> (f64, f64) {
     (c * dx + s * dy, -s * dx + c * dy)
 }
 
-/// Distance from `p` to the polyline `pts` (starting at the origin).
-pub fn distance_to_path(pts: &[(f64, f64)], p: (f64, f64)) -> f64 {
-    let mut best = f64::INFINITY;
-    let mut a = (0.0, 0.0);
-    for &b in pts {
-        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-        let l2 = dx * dx + dy * dy;
-        let t = if l2 > 0.0 { (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
-        best = best.min((p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy));
-        a = b;
-    }
-    best
-}
-
 /// Tracking figures of the true path against the plan: (RMS distance to the path while the
 /// plan ran, final distance to the goal after the robot stopped).
 pub fn tracking(rows: &[TruthRow], pts: &[(f64, f64)], accepted_unix: f64, ended_unix: f64, settled_unix: f64) -> (f64, f64) {
     let origin = truth_at(rows, accepted_unix);
+    // The plan's points start after the robot's own position, the origin of the plan.
+    let path: Vec<(f64, f64)> = std::iter::once((0.0, 0.0)).chain(pts.iter().copied()).collect();
     let d: Vec<f64> = rows
         .iter()
         .filter(|r| r.unix_s >= accepted_unix && r.unix_s <= ended_unix)
-        .map(|r| distance_to_path(pts, relative_to(&origin, r.x_m, r.y_m)))
+        .map(|r| polyline::distance_to(relative_to(&origin, r.x_m, r.y_m), &path))
         .collect();
     assert!(d.len() > 50, "truth log covers the run: {} rows", d.len());
     let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
