@@ -397,6 +397,7 @@ fn case_fault_kill_driver() {
 #[ignore = "needs vcan0: runs inside hil_suite"]
 fn case_fault_bus_down() {
     if !running_as_root() {
+        assert!(std::env::var_os("CI").is_none(), "case_fault_bus_down cannot run under CI: `ip link set {IFACE} down` needs root");
         println!("SKIPPED: case_fault_bus_down: `ip link set {IFACE} down` needs root");
         return;
     }
