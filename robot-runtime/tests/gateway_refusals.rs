@@ -384,7 +384,14 @@ fn connection_limit_and_stalled_clients_do_not_block_others() {
     // however slow the machine is between those steps (a 300 ms timeout raced on a loaded CI).
     let opts = GatewayOptions { frame_timeout: Duration::from_secs(3), ..GatewayOptions::default() };
     let robot = Robot::start("limits", &cfg, opts);
-    // Robot::start's own client is gone; two slots are free. A stalled client: half a header.
+    // Robot::start's own client is gone; wait until the gateway has freed its slot (it notices
+    // the close on its own time), so that two slots are free. A stalled client: half a header.
+    let counters = robot.gateway.as_ref().unwrap().counters();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while counters.open_connections.load(Ordering::Relaxed) > 0 {
+        assert!(Instant::now() < deadline, "Robot::start's client never released its slot");
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let mut stalled = TcpStream::connect(robot.addr()).unwrap();
     stalled.write_all(b"DT\x01").unwrap();
     let mut ok = Client::connect(robot.addr(), &KEY);
@@ -406,7 +413,6 @@ fn connection_limit_and_stalled_clients_do_not_block_others() {
     let mut again = Client::connect(robot.addr(), &KEY);
     again.send(&PlannerMessage::Ping(Ping { nonce: 6 }));
     assert!(matches!(again.next_reply(), RobotMessage::Pong(p) if p.nonce == 6));
-    let counters = robot.gateway.as_ref().unwrap().counters();
     assert!(counters.refused_connections.load(Ordering::Relaxed) >= 1);
 }
 

@@ -59,6 +59,15 @@ impl Default for GatewayOptions {
     }
 }
 
+/// Takes a connection off [`GatewayCounters::open_connections`] when dropped.
+struct OpenConnection(Arc<Shared>);
+
+impl Drop for OpenConnection {
+    fn drop(&mut self) {
+        self.0.counters.open_connections.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
 /// Counters, shared by every connection.
 #[derive(Debug, Default)]
 pub struct GatewayCounters {
@@ -66,6 +75,8 @@ pub struct GatewayCounters {
     pub connections: AtomicU64,
     /// Connections refused because `max_clients` were connected.
     pub refused_connections: AtomicU64,
+    /// Connections holding a `max_clients` slot now (a slot is free again once this drops).
+    pub open_connections: AtomicU64,
     /// Frames received.
     pub frames: AtomicU64,
     /// Frames or plans refused.
@@ -110,9 +121,12 @@ pub(super) async fn serve(listener: TcpListener, shared: Arc<Shared>, mut shutdo
                     continue;
                 };
                 shared.counters.connections.fetch_add(1, Ordering::Relaxed);
+                shared.counters.open_connections.fetch_add(1, Ordering::Relaxed);
                 let shared = shared.clone();
                 let shutdown = shutdown.clone();
                 tokio::spawn(async move {
+                    // Declared first, dropped last: the count goes down only after the slot is free.
+                    let _open = OpenConnection(shared.clone());
                     let _permit = permit;
                     tracing::info!(%peer, "gateway: planner connected");
                     connection(stream, peer, shared, shutdown).await;
