@@ -77,12 +77,35 @@ fn pids_of(root: &str, role: &str) -> Vec<u32> {
     out
 }
 
-fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+fn wait_until(what: &str, timeout: Duration, f: impl FnMut() -> bool) {
+    assert!(wait_for(timeout, f), "timed out waiting for {what}");
+}
+
+/// Polls `f` until it holds (true) or `timeout` passes (false).
+fn wait_for(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
     let deadline = Instant::now() + timeout;
     while !f() {
-        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        if Instant::now() >= deadline {
+            return false;
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
+    true
+}
+
+/// What the processes said, for a failure message.
+fn diagnosis(dir: &Path, f: Option<FollowerStatus>, d: Option<DriverStatus>, odoms: &[Odometry]) -> String {
+    let log = std::fs::read_to_string(dir.join("up.log")).unwrap_or_default();
+    let tail: Vec<&str> = log.lines().rev().take(40).collect();
+    let tail: Vec<&str> = tail.into_iter().rev().collect();
+    format!(
+        "follower status: {:?}\ndriver status: {:?}\nodometry samples: {} (last {:?})\nup.log (last 40 lines):\n{}",
+        f.map(|f| (f.state(), f.faults(), f.commands_sent)),
+        d.map(|d| (d.state(), d.faults(), d.watchdog_stops)),
+        odoms.len(),
+        odoms.last().map(|o| (o.pose.x_m, o.pose.y_m)),
+        tail.join("\n")
+    )
 }
 
 fn plan() -> Plan {
@@ -186,10 +209,11 @@ fn kill_9_follower_stops_the_platform_and_the_supervisor_restarts_it() {
         let dt = (last.timestamp_ns - prev.timestamp_ns) as f64 * 1e-9;
         f64::from(last.pose.x_m - prev.pose.x_m).hypot(f64::from(last.pose.y_m - prev.pose.y_m)) / dt
     };
-    wait_until("the robot walking", Duration::from_secs(30), || {
+    let walking = wait_for(Duration::from_secs(30), || {
         poll(&mut last_f, &mut last_d, &mut odoms);
         speed(&odoms) > 0.2
     });
+    assert!(walking, "timed out waiting for the robot walking\n{}", diagnosis(&dir, last_f, last_d, &odoms));
     let old = pids_of(&settings.root, "follower");
     assert_eq!(old.len(), 1, "one follower: {old:?}");
     let watchdog_stops_before = last_d.map_or(0, |d| d.watchdog_stops);

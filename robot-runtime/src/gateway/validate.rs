@@ -65,7 +65,11 @@ impl RobotView {
         fresh(self.follower, |o| o.timestamp_ns, now_ns, f.status_s)
     }
 
-    /// Faults that keep the robot from taking a plan (stale processes, driver faults).
+    /// Faults that keep the robot from taking a plan: stale processes, driver faults, and what
+    /// the follower itself reports as keeping it from starting (a follower that has not yet
+    /// seen the driver, or sees its odometry stale, would refuse the plan the gateway passes
+    /// on, so the gateway must not answer `Accepted`). A finished plan's `OFF_PATH` is an
+    /// outcome, not a readiness fault.
     pub fn blocking_faults(&self, now_ns: u64, f: &Freshness) -> Faults {
         let mut bits = 0u32;
         if self.fresh_odom(now_ns, f).is_none() && self.fresh_pose(now_ns, f).is_none() {
@@ -76,8 +80,9 @@ impl RobotView {
             Some(d) if matches!(d.state(), DriverState::Fault | DriverState::Off) => bits |= d.faults,
             Some(_) => {}
         }
-        if self.fresh_follower(now_ns, f).is_none() {
-            bits |= Faults::FOLLOWER_DEAD.0;
+        match self.fresh_follower(now_ns, f) {
+            None => bits |= Faults::FOLLOWER_DEAD.0,
+            Some(s) => bits |= s.faults().without(Faults::OFF_PATH).0,
         }
         Faults(bits)
     }
@@ -270,6 +275,17 @@ mod tests {
         for f in [Faults::ODOMETRY_STALE, Faults::DRIVER_DEAD, Faults::FOLLOWER_DEAD] {
             assert!(faults.0 & f.0 != 0, "{faults}");
         }
+        // A follower that has not yet seen the driver (just restarted) would refuse the plan:
+        // so does the gateway, even though the gateway itself sees the driver ready.
+        let mut blind = v;
+        blind.follower = Some(FollowerStatus { timestamp_ns: now, faults: Faults::DRIVER_DEAD.0, ..Default::default() });
+        assert_eq!(
+            check_plan(&plan(0.0, 500, None), &c, &blind, now, StartCheck::Off),
+            Err(RefusalReason::NotReady { faults: Faults::DRIVER_DEAD })
+        );
+        // The last plan's outcome does not block the next one.
+        blind.follower = Some(FollowerStatus { timestamp_ns: now, faults: Faults::OFF_PATH.0, ..Default::default() });
+        assert_eq!(check_plan(&plan(0.0, 500, None), &c, &blind, now, StartCheck::Off), Ok(()));
     }
 
     #[test]
