@@ -4,6 +4,12 @@
 //! coordinates, `(0, 0)` the top-left pixel, x right, y down (the same convention as the camera
 //! model). Sampling outside the image clamps to the border.
 
+/// BT.601 luma of one 8-bit RGB pixel.
+#[inline(always)]
+fn luma(r: u8, g: u8, b: u8) -> f32 {
+    0.299 * f32::from(r) + 0.587 * f32::from(g) + 0.114 * f32::from(b)
+}
+
 /// A single-channel `f32` image, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GrayImage {
@@ -36,8 +42,21 @@ impl GrayImage {
         self.width = width;
         self.height = height;
         self.data.resize(width * height, 0.0);
-        for (o, c) in self.data.iter_mut().zip(rgb.chunks_exact(3)) {
-            *o = 0.299 * f32::from(c[0]) + 0.587 * f32::from(c[1]) + 0.114 * f32::from(c[2]);
+        // Blocks of 16 pixels with fixed-size arrays: the compiler unrolls this without bounds
+        // checks (the plain per-pixel loop over `chunks_exact(3)` ran at ~2 ns a pixel); the
+        // same formula, so the same result. (Per-channel lookup tables were slower.)
+        const B: usize = 16;
+        let mut out = self.data.chunks_exact_mut(B);
+        let mut inp = rgb.chunks_exact(3 * B);
+        for (o, c) in (&mut out).zip(&mut inp) {
+            // Exact chunks: the conversions cannot fail.
+            let (Ok(o), Ok(c)) = (<&mut [f32; B]>::try_from(o), <&[u8; 3 * B]>::try_from(c)) else { continue };
+            for i in 0..B {
+                o[i] = luma(c[3 * i], c[3 * i + 1], c[3 * i + 2]);
+            }
+        }
+        for (o, c) in out.into_remainder().iter_mut().zip(inp.remainder().chunks_exact(3)) {
+            *o = luma(c[0], c[1], c[2]);
         }
         true
     }
@@ -88,35 +107,32 @@ impl GrayImage {
         const K: [f32; 5] = [1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0];
         let (w, h) = (self.width, self.height);
         let (nw, nh) = (w.div_ceil(2), h.div_ceil(2));
-        // Horizontal pass on the rows we keep only at even columns.
-        tmp.resize(nw * h, 0.0);
-        for y in 0..h {
-            let row = &self.data[y * w..(y + 1) * w];
-            let out_row = &mut tmp[y * nw..(y + 1) * nw];
-            for (nx, o) in out_row.iter_mut().enumerate() {
-                let x = 2 * nx;
-                *o = if x >= 2 && x + 2 < w {
-                    // Interior: no clamping (the same sum, in the same order).
-                    K[0] * row[x - 2] + K[1] * row[x - 1] + K[2] * row[x] + K[3] * row[x + 1] + K[4] * row[x + 2]
-                } else {
-                    let mut s = 0.0;
-                    for (k, wk) in K.iter().enumerate() {
-                        s += wk * self.at(x as isize + k as isize - 2, y as isize);
-                    }
-                    s
-                };
-            }
-        }
         out_img.width = nw;
         out_img.height = nh;
         out_img.data.resize(nw * nh, 0.0);
-        let out = &mut out_img.data;
+        // Per kept row: the vertical pass first, over the whole row (contiguous: vectorised),
+        // then the horizontal pass at the kept (even) columns only. Vertical-first does the
+        // strided work on half the rows that horizontal-first would.
+        tmp.resize(w, 0.0);
         for ny in 0..nh {
             let y = (2 * ny) as isize;
-            let rows: [usize; 5] = std::array::from_fn(|k| (y + k as isize - 2).clamp(0, h as isize - 1) as usize * nw);
-            let out_row = &mut out[ny * nw..(ny + 1) * nw];
+            let rows: [&[f32]; 5] = std::array::from_fn(|k| {
+                let r = (y + k as isize - 2).clamp(0, h as isize - 1) as usize;
+                &self.data[r * w..(r + 1) * w]
+            });
+            for (x, t) in tmp.iter_mut().enumerate() {
+                *t = K[0] * rows[0][x] + K[1] * rows[1][x] + K[2] * rows[2][x] + K[3] * rows[3][x] + K[4] * rows[4][x];
+            }
+            let out_row = &mut out_img.data[ny * nw..(ny + 1) * nw];
             for (nx, o) in out_row.iter_mut().enumerate() {
-                *o = K[0] * tmp[rows[0] + nx] + K[1] * tmp[rows[1] + nx] + K[2] * tmp[rows[2] + nx] + K[3] * tmp[rows[3] + nx] + K[4] * tmp[rows[4] + nx];
+                let x = 2 * nx;
+                *o = if x >= 2 && x + 2 < w {
+                    K[0] * tmp[x - 2] + K[1] * tmp[x - 1] + K[2] * tmp[x] + K[3] * tmp[x + 1] + K[4] * tmp[x + 2]
+                } else {
+                    let at = |i: isize| tmp[i.clamp(0, w as isize - 1) as usize];
+                    let xi = x as isize;
+                    K[0] * at(xi - 2) + K[1] * at(xi - 1) + K[2] * at(xi) + K[3] * at(xi + 1) + K[4] * at(xi + 2)
+                };
             }
         }
     }

@@ -308,6 +308,12 @@ pub fn extract(req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError>
     };
     let mut boxes_file = None;
     timer.add("probe", t);
+    // Decoded two frames ahead on a thread of its own, overlapping detection (the "decode"
+    // stage is then the time spent waiting for a frame; four were no better). Started before the model loads, so
+    // ffmpeg's start-up and the first frames overlap the load instead of waiting after it.
+    let t = Instant::now();
+    let mut reader = video::Prefetch::new(video::open(req.video)?, 2);
+    timer.add("decode", t);
     // Loading the model and making the ONNX Runtime session is detection's own cost.
     let t = Instant::now();
     let mut detector = match &req.detections {
@@ -324,9 +330,6 @@ pub fn extract(req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError>
     timer.add("detector_load", t);
     // Pass 1: decode, detect, camera motion.
     let t = Instant::now();
-    // Decoded two frames ahead on a thread of its own, overlapping detection (the "decode"
-    // stage is then the time spent waiting for a frame).
-    let mut reader = video::Prefetch::new(video::open(req.video)?, 2);
     let total = info.frame_count;
     let mut motion = CameraMotionEstimator::new(&camera, &first, req.camera_motion);
     let mut per_frame: Vec<Vec<Detection>> = Vec::new();
