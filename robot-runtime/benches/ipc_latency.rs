@@ -5,7 +5,7 @@
 //! * `iceoryx2 dtn/cmd` — the runtime's own path: `Publisher::publish` (loan, copy, send, notify)
 //!   → the driver's `IoxDriverIpc::wait` + `take_command`, as `dtn-robot driver` runs it;
 //! * `iceoryx2 + command spin` — the same with the driver's command spin (`--cmd-spin-us`,
-//!   here `DTN_BENCH_CMD_SPIN_US`, default 50): the driver polls the queue from `spin` before to
+//!   here `DTN_BENCH_CMD_SPIN_US`, default 200, as the systemd unit runs it): the driver polls the queue from `spin` before to
 //!   `spin` after the next command is due; its CPU cost (% of one core at 1 kHz) is printed;
 //! * `unix datagram` — the same 64-byte command through a plain Unix datagram socket (blocking
 //!   `recv`), the floor the kernel's wake-up path allows.
@@ -55,7 +55,7 @@ fn child(peer: &str, n: usize, mode: RealtimeMode) {
         let mut ipc = IoxDriverIpc::open(&ctx).unwrap();
         apply_to_current_thread("bench_driver", &opts, opts.priority + 1).unwrap();
         if peer == "iox-spin" {
-            let us = std::env::var("DTN_BENCH_CMD_SPIN_US").ok().and_then(|v| v.parse().ok()).unwrap_or(50);
+            let us = std::env::var("DTN_BENCH_CMD_SPIN_US").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
             ipc.set_command_spin(1_000_000, Duration::from_micros(us));
         }
         println!("READY");

@@ -44,7 +44,7 @@ fn unit_keeps_the_runtime_contract() {
     for line in [
         "Type=notify",
         "User=dreamtonav",
-        "ExecStart=/usr/local/bin/dtn-robot up --config /etc/dreamtonav/robot.toml --realtime try",
+        "ExecStart=/usr/local/bin/dtn-robot up --config /etc/dreamtonav/robot.toml --realtime try --cmd-spin-us 200",
         "LimitRTPRIO=50",
         "LimitMEMLOCK=infinity",
         "Restart=on-failure",
