@@ -52,6 +52,12 @@ use crate::report::plot::{render_plot, Series};
 /// Why a plan could not be executed.
 #[derive(Debug, thiserror::Error)]
 pub enum ExecuteError {
+    /// `DTN_ROBOT_BIN` names a file that is not there (no other binary is tried in its place).
+    #[error("DTN_ROBOT_BIN names {path}, which is not a file (the dtn-robot binary to run); fix or unset it", path = path.display())]
+    RuntimeBinMissing {
+        /// What `DTN_ROBOT_BIN` says.
+        path: PathBuf,
+    },
     /// `dtn-robot` was not found.
     #[error(
         "dtn-robot (the robot runtime) was not found (DTN_ROBOT_BIN, next to {exe}, or on PATH); build it with \
@@ -171,11 +177,15 @@ impl ExecuteConfig {
     }
 }
 
-/// `dtn-robot`: the file named by the environment variable `DTN_ROBOT_BIN`, else next to this
-/// executable (or, for a test binary in `target/*/deps`, one folder up), else on `PATH`.
+/// `dtn-robot`: the file named by the environment variable `DTN_ROBOT_BIN` (only that one when
+/// it is set: a missing file is an error, not a reason to run another binary), else next to
+/// this executable (or, for a test binary in `target/*/deps`, one folder up), else on `PATH`.
 pub fn find_dtn_robot() -> Result<PathBuf, ExecuteError> {
+    if let Some(named) = std::env::var_os("DTN_ROBOT_BIN").filter(|v| !v.is_empty()).map(PathBuf::from) {
+        return if named.is_file() { Ok(named) } else { Err(ExecuteError::RuntimeBinMissing { path: named }) };
+    }
     let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("dreamtonav"));
-    let mut candidates: Vec<PathBuf> = std::env::var_os("DTN_ROBOT_BIN").map(PathBuf::from).into_iter().collect();
+    let mut candidates: Vec<PathBuf> = Vec::new();
     if let Some(dir) = exe.parent() {
         candidates.push(dir.join("dtn-robot"));
         if let Some(up) = dir.parent() {
