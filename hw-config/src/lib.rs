@@ -7,6 +7,8 @@
 //! * [`camera::CameraConfig`] — `cameras/*.toml`: image size, pinhole intrinsics with
 //!   Brown–Conrady distortion, and the camera's mount (height, pitch, roll);
 //! * [`profiles`] — the profiles shipped with the project.
+//! * [`edit`] — section-aware edits of a file's text that keep the rest as written (derived
+//!   copies: a loopback rig's or a simulated run's robot file).
 //!
 //! Parsing is strict (unknown fields are errors, safety-relevant values have no silent
 //! defaults) and is followed by a validation pass. Every error names the file, the field path,
@@ -25,6 +27,7 @@
 
 pub mod camera;
 pub mod error;
+pub mod edit;
 pub mod profiles;
 pub mod robot;
 mod validate;

@@ -45,17 +45,12 @@ fn main() {
         }
     };
     let (sim, local, listen) = (port(true), port(true), port(false));
-    let text = hw_config::profiles::ROBOT_GO1
-        .lines()
-        .map(|l| match l.split('=').next().map(str::trim) {
-            Some("local_addr") => format!("local_addr = \"127.0.0.1:{local}\""),
-            Some("robot_addr") => format!("robot_addr = \"127.0.0.1:{sim}\""),
-            Some("listen") => format!("listen = \"127.0.0.1:{listen}\""),
-            Some("key_file") => "key_file = \"robot.key\"".into(),
-            _ => l.to_string(),
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
+    let mut e = hw_config::edit::TomlEdit::parse(hw_config::profiles::ROBOT_GO1).unwrap();
+    e.set_str("driver.local_addr", &format!("127.0.0.1:{local}")).unwrap();
+    e.set_str("driver.robot_addr", &format!("127.0.0.1:{sim}")).unwrap();
+    e.set_str("network.listen", &format!("127.0.0.1:{listen}")).unwrap();
+    e.set_str("network.key_file", "robot.key").unwrap();
+    let text = e.finish();
     let robot = dir.join("go1.toml");
     std::fs::write(&robot, text).unwrap();
 

@@ -42,23 +42,12 @@ impl Drop for Killer {
 
 fn write_robot(dir: &Path, sim: u16, local: u16, listen: u16) -> PathBuf {
     std::fs::write(dir.join("robot.key"), KEY_HEX).unwrap();
-    let text = hw_config::profiles::ROBOT_GO1
-        .lines()
-        .map(|l| {
-            if l.starts_with("local_addr") {
-                format!("local_addr = \"127.0.0.1:{local}\"")
-            } else if l.starts_with("robot_addr") {
-                format!("robot_addr = \"127.0.0.1:{sim}\"")
-            } else if l.starts_with("listen") {
-                format!("listen = \"127.0.0.1:{listen}\"")
-            } else if l.starts_with("key_file") {
-                "key_file = \"robot.key\"".to_string()
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
+    let mut e = hw_config::edit::TomlEdit::parse(hw_config::profiles::ROBOT_GO1).unwrap();
+    e.set_str("driver.local_addr", &format!("127.0.0.1:{local}")).unwrap();
+    e.set_str("driver.robot_addr", &format!("127.0.0.1:{sim}")).unwrap();
+    e.set_str("network.listen", &format!("127.0.0.1:{listen}")).unwrap();
+    e.set_str("network.key_file", "robot.key").unwrap();
+    let text = e.finish();
     let p = dir.join("go1.toml");
     std::fs::write(&p, text).unwrap();
     p

@@ -212,38 +212,22 @@ enum SimPlan {
     OdriveSerial { link: PathBuf },
 }
 
-/// The robot file's text with its `[driver]` section replaced and the gateway on `listen`
-/// with `key_file`.
-fn loopback_text(original: &str, driver: &str, listen: &str, key_file: &Path) -> String {
-    let mut out = Vec::new();
-    let mut section = String::new();
-    for line in original.lines() {
-        let t = line.trim();
-        if t.starts_with('[') {
-            section = t.to_string();
-            if section == "[driver]" {
-                out.push(driver.to_string());
-                continue;
-            }
-        }
-        if section == "[driver]" {
-            continue;
-        }
-        let key = t.split('=').next().map(str::trim).unwrap_or("");
-        if section == "[safety]" && RELAXED_TIMEOUTS.contains(&key) {
-            // This machine is a desktop sharing its cores, not the robot's computer: a few
-            // hundred ms of scheduling delay must not fault the simulated run.
-            let v: f64 = t.split('=').nth(1).and_then(|v| v.trim().parse().ok()).unwrap_or(0.0);
-            out.push(format!("{key} = {:.3}", v.max(MIN_SIM_TIMEOUT_S)));
-        } else if section == "[network]" && key == "listen" {
-            out.push(format!("listen = \"{listen}\""));
-        } else if section == "[network]" && key == "key_file" {
-            out.push(format!("key_file = \"{}\"", key_file.display()));
-        } else {
-            out.push(line.to_string());
+/// The robot file's text with its `[driver]` section replaced, the gateway on `listen` with
+/// `key_file`, and the watchdog timeouts raised to at least [`MIN_SIM_TIMEOUT_S`] (this machine
+/// is a desktop sharing its cores, not the robot's computer: a few hundred ms of scheduling
+/// delay must not fault the simulated run). Everything else stays as written.
+fn loopback_text(original: &str, driver: &str, listen: &str, key_file: &Path) -> Result<String, hw_config::edit::EditError> {
+    let mut e = hw_config::edit::TomlEdit::parse(original)?;
+    e.replace_section("driver", driver)?;
+    for key in RELAXED_TIMEOUTS {
+        let path = format!("safety.{key}");
+        if let Some(v) = e.get_f64(&path) {
+            e.set_f64(&path, v.max(MIN_SIM_TIMEOUT_S))?;
         }
     }
-    out.join("\n") + "\n"
+    e.set_str("network.listen", listen)?;
+    e.set_str("network.key_file", &key_file.display().to_string())?;
+    Ok(e.finish())
 }
 
 /// The robot file's watchdog timeouts that the loopback copy raises to at least
@@ -350,8 +334,9 @@ pub fn execute_plan(plan: &Plan, robot_file: &Path, robot: &RobotConfig, out: &P
             )
         }
     };
-    let text = loopback_text(&original, &driver, &listen, &key_file);
     let robot_copy = run.join("robot.toml");
+    let text = loopback_text(&original, &driver, &listen, &key_file)
+        .map_err(|e| ExecuteError::RobotFile { path: robot_copy.clone(), message: e.to_string() })?;
     std::fs::write(&robot_copy, &text).map_err(io(format!("writing {}", robot_copy.display())))?;
     RobotConfig::load(&robot_copy).map_err(|e| ExecuteError::RobotFile { path: robot_copy.clone(), message: e.to_string() })?;
     let truth_csv = run.join("truth.csv");
@@ -548,8 +533,12 @@ mod tests {
     #[test]
     fn loopback_file_replaces_the_driver_and_the_gateway() {
         let original = "name = \"x\"\n[driver]\nprotocol = \"odrive-can\"\ninterface = \"can0\"\n\n[network]\nlisten = \"0.0.0.0:7450\"\nkey_file = \"/etc/k\"\nmax_clients = 4\n";
-        let t = loopback_text(original, "[driver]\nprotocol = \"odrive-serial\"\n", "127.0.0.1:9", Path::new("/tmp/k"));
+        let t = loopback_text(original, "[driver]\nprotocol = \"odrive-serial\"\n", "127.0.0.1:9", Path::new("/tmp/k")).unwrap();
         assert!(!t.contains("can0") && t.contains("odrive-serial"));
         assert!(t.contains("listen = \"127.0.0.1:9\"") && t.contains("key_file = \"/tmp/k\"") && t.contains("max_clients = 4"));
+        // The watchdog timeouts are raised, never lowered; a driver text without [driver] is an error.
+        let t = loopback_text(&format!("{original}[safety]\ncommand_timeout_s = 0.2\nheartbeat_timeout_s = 3.0\n"), "[driver]\n", "x", Path::new("k")).unwrap();
+        assert!(t.contains("command_timeout_s = 1.0") && t.contains("heartbeat_timeout_s = 3.0"), "{t}");
+        assert!(loopback_text(original, "protocol = 1\n", "x", Path::new("k")).is_err());
     }
 }

@@ -324,27 +324,17 @@ impl Rig {
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("robot.key"), KEY_HEX).unwrap();
         let port = free_port();
-        let text: String = base
-            .profile()
-            .lines()
-            .map(|l| {
-                if l.starts_with("interface") {
-                    format!("interface = \"{IFACE}\"")
-                } else if l.starts_with("listen") {
-                    format!("listen = \"127.0.0.1:{port}\"")
-                } else if l.starts_with("key_file") {
-                    format!("key_file = \"{}\"", dir.join("robot.key").display())
-                } else if l.starts_with("odometry_timeout_s") && in_vm() {
-                    // The emulated VM stalls processes for a few hundred ms now and then; a
-                    // stale-odometry blip would fault a plan that is tracking fine. The command
-                    // and heartbeat timeouts (which the cases measure) stay as shipped.
-                    "odometry_timeout_s = 0.5".to_string()
-                } else {
-                    l.to_string()
-                }
-            })
-            .collect::<Vec<_>>()
-            .join("\n");
+        let mut e = hw_config::edit::TomlEdit::parse(base.profile()).unwrap();
+        e.set_str("driver.interface", IFACE).unwrap();
+        e.set_str("network.listen", &format!("127.0.0.1:{port}")).unwrap();
+        e.set_str("network.key_file", &dir.join("robot.key").display().to_string()).unwrap();
+        if in_vm() {
+            // The emulated VM stalls processes for a few hundred ms now and then; a
+            // stale-odometry blip would fault a plan that is tracking fine. The command
+            // and heartbeat timeouts (which the cases measure) stay as shipped.
+            e.set_f64("safety.odometry_timeout_s", 0.5).unwrap();
+        }
+        let text = e.finish();
         let robot = dir.join("robot.toml");
         std::fs::write(&robot, text).unwrap();
         let ipc_root = format!("hil{}{}", std::process::id(), case.chars().filter(char::is_ascii_alphanumeric).take(16).collect::<String>());
