@@ -151,7 +151,7 @@ def _random_object(rng, g, allow_urdf=True):
 # The operating envelope the labels describe. A robot the camera sees is either inside it
 # (labelled) or the scene is drawn again: nothing visible is ever left unlabelled, which would
 # teach the model that a small or mostly hidden robot is background.
-MIN_SIDE_PX = 16  # visible box's shorter side at the 512-px render (8 px at the 256-px input)
+MIN_SIDE_PX = 16  # visible box's shorter side at the 512-px render (8 px at a 256-px input, 10 at 320)
 MIN_VISIBLE_FRACTION = 0.35  # of the robot's pixels when rendered alone
 MAX_DRAWS = 20
 

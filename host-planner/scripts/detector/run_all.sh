@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# Reproduce the shipped detector in two stages on CPU (seeds fixed; nothing is downloaded):
+# Reproduce the shipped detector in three stages on CPU (seeds fixed; nothing is downloaded):
 #   1. from random initialisation on the broad set (robots down to a few pixels, any occlusion),
 #   2. fine-tuned on the operating-envelope set (every visible robot labelled, see make_dataset.py),
+#   3. fine-tuned further on the same set at a 320-px input (small robots get 1.56x the pixels),
 # then evaluate on the envelope set's held-out split (and the broad one), export and install.
 # Usage: nohup nice -n 19 bash run_all.sh > runs/run_all.log 2>&1 &
-# HOURS1 / HOURS2 (default 1.0 each) are the wall-clock budgets of the two stages.
+# HOURS1 / HOURS2 (default 1.0 each) and HOURS3 (default 1.4) are the stages' wall-clock budgets.
 set -euo pipefail
 cd "$(dirname "$0")"
 mkdir -p runs
@@ -18,5 +19,9 @@ fi
 if [ ! -f runs/dataset2/test.done ]; then
   python3 make_dataset.py --out runs/dataset2 --train "${TRAIN2:-2400}" --val 150 --test 300
 fi
-python3 train.py --data runs/dataset2/data.yaml --hours "${HOURS2:-1.0}" --name stage2 \
-  --init runs/stage1/weights/last.pt --extra-test runs/dataset/data.yaml --install
+if [ ! -f runs/train/stage2/weights/last.pt ]; then
+  python3 train.py --data runs/dataset2/data.yaml --hours "${HOURS2:-1.0}" --name stage2 \
+    --init runs/stage1/weights/last.pt --extra-test runs/dataset/data.yaml
+fi
+python3 train.py --data runs/dataset2/data.yaml --imgsz 320 --hours "${HOURS3:-1.4}" --lr0 0.001 --close-mosaic 4 \
+  --name stage3 --init runs/train/stage2/weights/last.pt --extra-test runs/dataset/data.yaml --install
