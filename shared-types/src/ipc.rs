@@ -281,6 +281,18 @@ impl DriverStatus {
     pub fn faults(&self) -> Faults {
         Faults(self.faults)
     }
+    /// The faults that keep the driver from executing a plan: its fault bits when it is
+    /// [`DriverState::Fault`] or [`DriverState::Off`] (`CONTROLLER_ERROR` / `DRIVER_DEAD` when
+    /// it gives none), none otherwise. The gateway refuses a plan and the follower ends one on
+    /// the same rule.
+    pub fn blocking_faults(&self) -> Faults {
+        match self.state() {
+            DriverState::Fault if self.faults().is_empty() => Faults::CONTROLLER_ERROR,
+            DriverState::Off if self.faults().is_empty() => Faults::DRIVER_DEAD,
+            DriverState::Fault | DriverState::Off => self.faults(),
+            _ => Faults::NONE,
+        }
+    }
 }
 
 /// The follower's progress on the active plan.

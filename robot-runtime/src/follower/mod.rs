@@ -15,7 +15,8 @@
 //!
 //! **Driver watch.** The driver's status (`dtn/driver_status`) is a watchdog too: when it is
 //! older than `driver_status_timeout_s` (fault `DRIVER_DEAD`) or the driver reports
-//! [`DriverState::Fault`] or [`DriverState::Off`] (its fault bits, e.g.
+//! [`DriverState::Fault`](shared_types::state::DriverState::Fault) or
+//! [`DriverState::Off`](shared_types::state::DriverState::Off) (its fault bits, e.g.
 //! `CONTROLLER_HEARTBEAT_LOST`), the active plan ends in [`FollowState::Fault`] with those bits
 //! in the report, the follower commands a stop, and a plan is not taken on. The driver holds
 //! zero while it is faulted; when the fault clears the follower stays where it is (no plan):
@@ -46,7 +47,7 @@ use shared_types::faults::Faults;
 use shared_types::geometry::wrap_angle_rad;
 use shared_types::ipc::{DriverStatus, FollowerStatus, MotionMode, Odometry, PlanBuffer, VelocityCommand};
 use shared_types::names::PlanId;
-use shared_types::state::{DriverState, FollowState};
+use shared_types::state::FollowState;
 
 pub use path::{Path, Projection, Se2};
 
@@ -308,7 +309,7 @@ impl Follower {
     /// A driver status. Call it for every sample received (not only the newest): a fault that
     /// clears again before the next step still ends the plan.
     pub fn on_driver_status(&mut self, status: DriverStatus) {
-        self.driver_latched = self.driver_latched.with(driver_status_faults(&status));
+        self.driver_latched = self.driver_latched.with(status.blocking_faults());
         if self.driver.is_none_or(|d| status.timestamp_ns >= d.timestamp_ns) {
             self.driver = Some(status);
         }
@@ -320,7 +321,7 @@ impl Follower {
             return Faults::NONE;
         };
         let current = match self.driver {
-            Some(d) if (now_ns.saturating_sub(d.timestamp_ns) as f64 * 1e-9) <= timeout_s => driver_status_faults(&d),
+            Some(d) if (now_ns.saturating_sub(d.timestamp_ns) as f64 * 1e-9) <= timeout_s => d.blocking_faults(),
             _ => Faults::DRIVER_DEAD,
         };
         current.with(self.driver_latched)
@@ -511,18 +512,6 @@ impl Follower {
         report.state = self.state;
         self.report = report;
         (cmd, report)
-    }
-}
-
-/// The faults a driver status reports that keep it from executing a plan: its fault bits when
-/// it is [`DriverState::Fault`] or [`DriverState::Off`] (`CONTROLLER_ERROR` / `DRIVER_DEAD` when
-/// it gives none), none otherwise (the gateway's rule for refusing a plan).
-fn driver_status_faults(d: &DriverStatus) -> Faults {
-    match d.state() {
-        DriverState::Fault if d.faults().is_empty() => Faults::CONTROLLER_ERROR,
-        DriverState::Off if d.faults().is_empty() => Faults::DRIVER_DEAD,
-        DriverState::Fault | DriverState::Off => d.faults(),
-        _ => Faults::NONE,
     }
 }
 

@@ -77,8 +77,7 @@ impl RobotView {
         }
         match self.fresh_driver(now_ns, f) {
             None => bits |= Faults::DRIVER_DEAD.0,
-            Some(d) if matches!(d.state(), DriverState::Fault | DriverState::Off) => bits |= d.faults,
-            Some(_) => {}
+            Some(d) => bits |= d.blocking_faults().0,
         }
         match self.fresh_follower(now_ns, f) {
             None => bits |= Faults::FOLLOWER_DEAD.0,
@@ -282,6 +281,13 @@ mod tests {
         assert_eq!(
             check_plan(&plan(0.0, 500, None), &c, &blind, now, StartCheck::Off),
             Err(RefusalReason::NotReady { faults: Faults::DRIVER_DEAD })
+        );
+        // A driver in Fault that names no fault bit is still not ready (the follower's rule too).
+        let mut faulted = v;
+        faulted.driver = Some(DriverStatus { timestamp_ns: now, state: DriverState::Fault as u8, ..Default::default() });
+        assert_eq!(
+            check_plan(&plan(0.0, 500, None), &c, &faulted, now, StartCheck::Off),
+            Err(RefusalReason::NotReady { faults: Faults::CONTROLLER_ERROR })
         );
         // The last plan's outcome does not block the next one.
         blind.follower = Some(FollowerStatus { timestamp_ns: now, faults: Faults::OFF_PATH.0, ..Default::default() });
