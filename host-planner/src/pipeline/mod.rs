@@ -335,7 +335,8 @@ pub fn extract(req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError>
     let mut per_frame: Vec<Vec<Detection>> = Vec::new();
     let mut poses: Vec<CameraPoseEstimate> = Vec::new();
     let mut first_rgb: Option<Vec<u8>> = None;
-    timer.add("decode", t);
+    // The decoder was opened above; this is the estimator's set-up.
+    timer.add("camera_motion", t);
     loop {
         if req.cancel.is_cancelled() {
             return Err(PipelineError::Cancelled);
