@@ -3,6 +3,9 @@
 //! /proc. Also prints the binary's size and the time `check-config` takes (start-up).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // bench code
 
+#[path = "../tests/support/go1_loopback.rs"]
+mod go1_loopback;
+
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -45,12 +48,7 @@ fn main() {
         }
     };
     let (sim, local, listen) = (port(true), port(true), port(false));
-    let mut e = hw_config::edit::TomlEdit::parse(hw_config::profiles::ROBOT_GO1).unwrap();
-    e.set_str("driver.local_addr", &format!("127.0.0.1:{local}")).unwrap();
-    e.set_str("driver.robot_addr", &format!("127.0.0.1:{sim}")).unwrap();
-    e.set_str("network.listen", &format!("127.0.0.1:{listen}")).unwrap();
-    e.set_str("network.key_file", "robot.key").unwrap();
-    let text = e.finish();
+    let text = go1_loopback::go1_loopback_text(sim, local, listen);
     let robot = dir.join("go1.toml");
     std::fs::write(&robot, text).unwrap();
 

@@ -5,6 +5,9 @@
 //! SIGINT to the supervisor stops everything with a summary counting the restart.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
 
+#[path = "support/go1_loopback.rs"]
+mod go1_loopback;
+
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
@@ -42,12 +45,7 @@ impl Drop for Killer {
 
 fn write_robot(dir: &Path, sim: u16, local: u16, listen: u16) -> PathBuf {
     std::fs::write(dir.join("robot.key"), KEY_HEX).unwrap();
-    let mut e = hw_config::edit::TomlEdit::parse(hw_config::profiles::ROBOT_GO1).unwrap();
-    e.set_str("driver.local_addr", &format!("127.0.0.1:{local}")).unwrap();
-    e.set_str("driver.robot_addr", &format!("127.0.0.1:{sim}")).unwrap();
-    e.set_str("network.listen", &format!("127.0.0.1:{listen}")).unwrap();
-    e.set_str("network.key_file", "robot.key").unwrap();
-    let text = e.finish();
+    let text = go1_loopback::go1_loopback_text(sim, local, listen);
     let p = dir.join("go1.toml");
     std::fs::write(&p, text).unwrap();
     p

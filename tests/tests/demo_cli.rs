@@ -10,7 +10,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
 
 fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().unwrap();
@@ -39,18 +39,24 @@ fn last_json(stdout: &[u8]) -> serde_json::Value {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}: {line}"))
 }
 
+/// `dreamtonav demo --example ugv-red-blue --execute --json --out OUT` from the workspace root,
+/// with `DTN_ROBOT_BIN` set to `robot`.
+fn demo_execute(planner: &Path, robot: &Path, out: &Path) -> Output {
+    Command::new(planner)
+        .current_dir(workspace_root())
+        .env("DTN_ROBOT_BIN", robot)
+        .args(["demo", "--example", "ugv-red-blue", "--execute", "--json", "--out"])
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn demo_execute_plans_drives_the_simulated_robot_and_reports_it() {
     let Some((planner, robot)) = bins() else { return };
     let out = std::env::temp_dir().join(format!("dtn-demo-cli-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let run = Command::new(&planner)
-        .current_dir(workspace_root())
-        .env("DTN_ROBOT_BIN", &robot)
-        .args(["demo", "--example", "ugv-red-blue", "--execute", "--json", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let run = demo_execute(&planner, &robot, &out);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "exit {:?}\nstdout: {}\nstderr: {stderr}", run.status, String::from_utf8_lossy(&run.stdout));
     let v = last_json(&run.stdout);
@@ -78,13 +84,7 @@ fn demo_execute_without_the_robot_runtime_is_exit_8_and_keeps_the_plan() {
     let out = std::env::temp_dir().join(format!("dtn-demo-cli-norobot-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let missing = out.join("no-such-dtn-robot");
-    let run = Command::new(&planner)
-        .current_dir(workspace_root())
-        .env("DTN_ROBOT_BIN", &missing)
-        .args(["demo", "--example", "ugv-red-blue", "--execute", "--json", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let run = demo_execute(&planner, &missing, &out);
     assert_eq!(run.status.code(), Some(8), "stderr: {}", String::from_utf8_lossy(&run.stderr));
     let v = last_json(&run.stdout);
     assert_eq!(v["ok"], false, "{v}");
