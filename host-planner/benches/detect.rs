@@ -3,8 +3,10 @@
 //! model through ultralytics' `predict` and through onnxruntime-python with numpy, in one run.
 //!
 //! `cargo bench -p host-planner --bench detect -- [MODEL] [ITERATIONS]`
-//! Prints one `rust-ort` line with per-stage medians in milliseconds. Skips (prints SKIPPED)
-//! without ONNX Runtime or the model.
+//! Prints one `rust-ort` line with per-stage medians in milliseconds and the input it ran (a
+//! model with dynamic sizes gets the minimal rectangle; `BENCH_SQUARE=1` pads to the full square;
+//! `BENCH_THREADS=N` sets ONNX Runtime's intra-op threads). Skips (prints SKIPPED) without ONNX
+//! Runtime or the model.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // bench code
 
@@ -46,6 +48,7 @@ fn main() {
     let threads = std::env::var("BENCH_THREADS").ok().and_then(|s| s.parse().ok());
     let mut cfg = DetectorConfig::new(&model);
     cfg.intra_threads = threads;
+    cfg.square_input = std::env::var_os("BENCH_SQUARE").is_some_and(|v| v == "1");
     let mut det = Detector::new(&cfg).unwrap();
     for f in &frames {
         det.detect(f).unwrap(); // warm-up
@@ -66,14 +69,17 @@ fn main() {
             }
         }
     }
+    let lb = det.letterbox_for(1280, 704);
     println!(
-        "rust-ort frames={} runs={} total_ms={:.2} preprocess_ms={:.3} inference_ms={:.2} postprocess_ms={:.3} frames_with_detections={}",
+        "rust-ort frames={} runs={} total_ms={:.2} preprocess_ms={:.3} inference_ms={:.2} postprocess_ms={:.3} frames_with_detections={} input={}x{}",
         frames.len(),
         total.len(),
         median_ms(&mut total),
         median_ms(&mut pre),
         median_ms(&mut inf),
         median_ms(&mut post),
-        found
+        found,
+        lb.input_w,
+        lb.input_h
     );
 }

@@ -138,6 +138,53 @@ fn letterbox_geometry_matches_ultralytics() {
 }
 
 #[test]
+fn min_rect_letterbox_matches_ultralytics_auto() {
+    // 1280x704, imgsz 320, stride 32: r = 0.25, resized 320x176, dh = 144 % 32 = 16 -> 320x192, top 8.
+    let lb = Letterbox::min_rect(1280, 704, 320, 320, 32);
+    assert!(close(lb.scale, 0.25, 1e-7));
+    assert_eq!((lb.input_w, lb.input_h, lb.resized_w, lb.resized_h, lb.pad_left, lb.pad_top), (320, 192, 320, 176, 0, 8));
+    assert_eq!(lb.tensor_len(), 3 * 320 * 192);
+    // 640x480: 320x240, dh = 80 % 32 = 16 -> 320x256, top 8.
+    let lb = Letterbox::min_rect(640, 480, 320, 320, 32);
+    assert_eq!((lb.input_w, lb.input_h, lb.pad_top), (320, 256, 8));
+    // A tall frame: 100x321 -> 100x320, dw = 220 % 32 = 28 -> 128x320, left round(13.9) = 14.
+    let lb = Letterbox::min_rect(100, 321, 320, 320, 32);
+    assert_eq!((lb.input_w, lb.input_h, lb.resized_w, lb.pad_left), (128, 320, 100, 14));
+    // Odd padding: 1000x562 -> 320x180 (179.84 rounds up), dh = 140 % 32 = 12 -> 192, top 6.
+    let lb = Letterbox::min_rect(1000, 562, 320, 320, 32);
+    assert_eq!((lb.input_h, lb.resized_h, lb.pad_top), (192, 180, 6));
+    // The full square when the stride does not divide the padding away, and stride 0 taken as 1.
+    let lb = Letterbox::min_rect(1280, 704, 320, 320, 1);
+    assert_eq!((lb.input_w, lb.input_h), (320, 176));
+    assert_eq!(Letterbox::min_rect(1280, 704, 320, 320, 0), lb);
+    // The same scale and frame pixels as the square letterbox, only less padding.
+    let sq = Letterbox::new(1280, 704, 320, 320);
+    let re = Letterbox::min_rect(1280, 704, 320, 320, 32);
+    assert_eq!((sq.scale, sq.resized_w, sq.resized_h), (re.scale, re.resized_w, re.resized_h));
+}
+
+#[test]
+fn min_rect_round_trip_stays_inside_the_input() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..200 {
+        let fw = rng.random_range(16..2000);
+        let fh = rng.random_range(16..2000);
+        let lb = Letterbox::min_rect(fw, fh, 320, 320, 32);
+        assert!(lb.input_w <= 320 && lb.input_h <= 320 && lb.input_w >= lb.resized_w && lb.input_h >= lb.resized_h);
+        assert!(lb.input_w.is_multiple_of(32) && lb.input_h.is_multiple_of(32), "{fw}x{fh}: {lb:?}");
+        let (x, y) = (rng.random_range(0.0..fw as f32), rng.random_range(0.0..fh as f32));
+        let (ix, iy) = lb.input_from_frame(x, y);
+        assert!((0.0..=lb.input_w as f32).contains(&ix) && (0.0..=lb.input_h as f32).contains(&iy), "{fw}x{fh}");
+        let (bx, by) = lb.frame_from_input(ix, iy);
+        assert!(close(bx, x, 1e-2 * (1.0 + x.abs() * 1e-3)) && close(by, y, 1e-2 * (1.0 + y.abs() * 1e-3)), "{fw}x{fh}");
+        // The tensor fills without a size mismatch.
+        let rgb = vec![200u8; (fw * fh * 3) as usize];
+        let mut t = vec![0.0f32; lb.tensor_len()];
+        assert!(lb.fill_tensor(&rgb, &mut t));
+    }
+}
+
+#[test]
 fn letterbox_round_trip_points_and_boxes() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     for _ in 0..200 {

@@ -74,6 +74,7 @@ fn nms_layout_model_through_onnxruntime() {
     let mut det = Detector::new(&DetectorConfig::new(fixture("yolo-nms-layout.onnx"))).unwrap();
     assert_eq!(det.class_names(), &["ugv".to_string(), "quadruped".to_string()]);
     assert_eq!(det.input_size(), (320, 320));
+    assert!(!det.dynamic_size());
     // 640x480 frame: scale 0.5, pad top 40. Row 0 (100,120)-(180,200) -> (200,160)-(360,320).
     let frame = Frame::filled(0, 640, 480, [10, 20, 30]);
     let d = det.detect(&frame).unwrap();
@@ -89,6 +90,51 @@ fn nms_layout_model_through_onnxruntime() {
     let mut cfg = DetectorConfig::new(fixture("yolo-nms-layout.onnx"));
     cfg.confidence = 0.5;
     assert_eq!(Detector::new(&cfg).unwrap().detect(&frame).unwrap().len(), 1);
+}
+
+#[test]
+fn dynamic_size_model_gets_the_minimal_rectangle() {
+    if !need_onnxruntime("dynamic_size_model_gets_the_minimal_rectangle") {
+        return;
+    }
+    // The fixture's boxes follow the input size it is given: a centred box, and one 10 px in from
+    // the input's bottom-right corner.
+    let mut det = Detector::new(&DetectorConfig::new(fixture("yolo-nms-dynamic.onnx"))).unwrap();
+    assert!(det.dynamic_size());
+    assert_eq!(det.input_size(), (320, 320));
+    let lb = det.letterbox_for(1280, 704);
+    assert_eq!((lb.input_w, lb.input_h, lb.pad_top), (320, 192, 8));
+    let frame = Frame::filled(0, 1280, 704, [90, 90, 90]);
+    let d = det.detect(&frame).unwrap();
+    assert_eq!(d.len(), 2, "{d:?}");
+    // Centred: (140, 86)-(180, 106) in the 320x192 input -> (560, 312)-(720, 392).
+    let b = d[0].bbox;
+    for (got, want) in [(b.x0, 560.0), (b.y0, 312.0), (b.x1, 720.0), (b.y1, 392.0)] {
+        assert!((got - want).abs() < 1e-3, "{b:?}");
+    }
+    // Corner: (290, 162)-(310, 182) -> (1160, 616)-(1240, 696), inside the frame.
+    let b = d[1].bbox;
+    for (got, want) in [(b.x0, 1160.0), (b.y0, 616.0), (b.x1, 1240.0), (b.y1, 696.0)] {
+        assert!((got - want).abs() < 1e-3, "{b:?}");
+    }
+
+    // square_input: the full 320x320 letterbox; the centred box still maps to the frame's
+    // centre, the corner box now falls in the bottom padding and is dropped.
+    let mut cfg = DetectorConfig::new(fixture("yolo-nms-dynamic.onnx"));
+    cfg.square_input = true;
+    let mut det = Detector::new(&cfg).unwrap();
+    assert_eq!(det.letterbox_for(1280, 704).input_h, 320);
+    let d = det.detect(&frame).unwrap();
+    assert_eq!(d.len(), 1, "{d:?}");
+    let b = d[0].bbox;
+    assert!(((b.x0 + b.x1) / 2.0 - 640.0).abs() < 1e-3 && ((b.y0 + b.y1) / 2.0 - 352.0).abs() < 1e-3, "{b:?}");
+
+    // A frame of another shape reuses the detector: 640x480 -> 320x256.
+    let mut det = Detector::new(&DetectorConfig::new(fixture("yolo-nms-dynamic.onnx"))).unwrap();
+    let d = det.detect(&Frame::filled(1, 640, 480, [0, 0, 0])).unwrap();
+    assert_eq!(d.len(), 2, "{d:?}");
+    let b = d[0].bbox;
+    assert!(((b.x0 + b.x1) / 2.0 - 320.0).abs() < 1e-3 && ((b.y0 + b.y1) / 2.0 - 240.0).abs() < 1e-3, "{b:?}");
 }
 
 #[test]

@@ -34,14 +34,19 @@ def frames_bgr():
     return imgs
 
 
-def letterbox(img_rgb, size):
+def letterbox(img_rgb, size, stride=None):
+    """ultralytics' LetterBox: the full `size` square, or with `stride` (a model with dynamic input
+    sizes) the square with whole strides of its padding cut away (`auto=True`)."""
     h, w = img_rgb.shape[:2]
     r = min(size / h, size / w)
     nw, nh = int(round(w * r)), int(round(h * r))
+    dw, dh = size - nw, size - nh
+    if stride:
+        dw, dh = dw % stride, dh % stride
     resized = cv2.resize(img_rgb, (nw, nh), interpolation=cv2.INTER_LINEAR)
-    top = int(round((size - nh) / 2 - 0.1))
-    left = int(round((size - nw) / 2 - 0.1))
-    canvas = np.full((size, size, 3), 114, np.uint8)
+    top = int(round(dh / 2 - 0.1))
+    left = int(round(dw / 2 - 0.1))
+    canvas = np.full((nh + dh, nw + dw, 3), 114, np.uint8)
     canvas[top:top + nh, left:left + nw] = resized
     x = canvas.transpose(2, 0, 1)[None].astype(np.float32) / 255.0
     return np.ascontiguousarray(x), r, left, top
@@ -67,10 +72,10 @@ def nms_numpy(boxes, scores, classes, iou_thr, max_det=300):
     return np.array(keep, dtype=np.int64)
 
 
-def ort_numpy_detect(sess, name, img_bgr, size, conf=0.25, iou=0.45):
+def ort_numpy_detect(sess, name, img_bgr, size, stride=None, conf=0.25, iou=0.45):
     t0 = time.perf_counter()
     rgb = cv2.cvtColor(img_bgr, cv2.COLOR_BGR2RGB)
-    x, r, left, top = letterbox(rgb, size)
+    x, r, left, top = letterbox(rgb, size, stride)
     t1 = time.perf_counter()
     out = sess.run(None, {name: x})[0][0]  # (4+nc, N)
     t2 = time.perf_counter()
@@ -105,16 +110,21 @@ def main():
     # onnxruntime-python + numpy
     sess = ort.InferenceSession(model, providers=["CPUExecutionProvider"])
     name = sess.get_inputs()[0].name
-    size = sess.get_inputs()[0].shape[2]
+    size, stride = sess.get_inputs()[0].shape[2], None
+    if not isinstance(size, int):  # dynamic height/width: the trained imgsz, minimal rectangles
+        meta = sess.get_modelmeta().custom_metadata_map
+        size = int(meta["imgsz"].strip("[]").split(",")[0])
+        stride = int(meta.get("stride", 32))
     for f in frames:
-        ort_numpy_detect(sess, name, f, size)
+        ort_numpy_detect(sess, name, f, size, stride)
     pre, inf, post, tot = [], [], [], []
     for _ in range(iters):
         for f in frames:
-            *_, t = ort_numpy_detect(sess, name, f, size)
+            *_, t = ort_numpy_detect(sess, name, f, size, stride)
             pre.append(t[0]), inf.append(t[1]), post.append(t[2]), tot.append(t[3])
+    x_shape = letterbox(cv2.cvtColor(frames[0], cv2.COLOR_BGR2RGB), size, stride)[0].shape
     print(f"ort-python frames={len(frames)} runs={len(tot)} total_ms={med(tot):.2f} preprocess_ms={med(pre):.3f} "
-          f"inference_ms={med(inf):.2f} postprocess_ms={med(post):.3f}")
+          f"inference_ms={med(inf):.2f} postprocess_ms={med(post):.3f} input={x_shape[3]}x{x_shape[2]}")
     del sess
 
     # ultralytics predict on the same ONNX file
@@ -123,6 +133,9 @@ def main():
     model_u = YOLO(model, task="detect")
     for f in frames:
         model_u.predict(f, imgsz=size, conf=0.25, iou=0.45, verbose=False)
+    shapes = set()  # the input tensors ultralytics actually runs (it picks square or rectangle)
+    run = model_u.predictor.inference
+    model_u.predictor.inference = lambda im, *a, **k: (shapes.add(tuple(im.shape[2:])), run(im, *a, **k))[1]
     pre, inf, post, tot = [], [], [], []
     for _ in range(iters):
         for f in frames:
@@ -131,8 +144,9 @@ def main():
             tot.append(time.perf_counter() - t0)
             s = res[0].speed
             pre.append(s["preprocess"] / 1e3), inf.append(s["inference"] / 1e3), post.append(s["postprocess"] / 1e3)
+    inputs = ",".join(f"{w}x{h}" for h, w in sorted(shapes))
     print(f"ultralytics frames={len(frames)} runs={len(tot)} total_ms={med(tot):.2f} preprocess_ms={med(pre):.3f} "
-          f"inference_ms={med(inf):.2f} postprocess_ms={med(post):.3f}")
+          f"inference_ms={med(inf):.2f} postprocess_ms={med(post):.3f} input={inputs}")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,12 @@ without the trained model:
   overlap (NMS keeps 7), anchor 100 is a quadruped, everything else scores 0.
 
 The output also adds `0 * mean(images)`, so the input is really consumed.
+
+* `yolo-nms-dynamic.onnx`: `images` (1, 3, height, width) of any size (a `dynamic=True` export,
+  `imgsz` [320, 320], stride 32) and the (1, 300, 6) layout computed from the size it was given:
+  row 0 a 40x20 ugv box centred in the input, row 1 a 20x20 quadruped box 10 px in from the
+  input's bottom-right corner. The centred box lands on the frame's centre whatever the letterbox;
+  the corner box lands inside the frame only when the input is the minimal rectangle.
 """
 
 import os
@@ -52,8 +58,54 @@ def make(name: str, value: np.ndarray) -> None:
     onnx.save(model, os.path.join(OUT, name))
 
 
+def make_dynamic(name: str) -> None:
+    """Output = W * A + H * B + C with W, H the input's own width and height."""
+    a, b, c = (np.zeros((1, 300, 6), np.float32) for _ in range(3))
+    # row 0: (W/2 - 20, H/2 - 10, W/2 + 20, H/2 + 10), score 0.9, class 0
+    a[0, 0, [0, 2]] = 0.5
+    b[0, 0, [1, 3]] = 0.5
+    c[0, 0] = [-20.0, -10.0, 20.0, 10.0, 0.9, 0.0]
+    # row 1: (W - 30, H - 30, W - 10, H - 10), score 0.8, class 1
+    a[0, 1, [0, 2]] = 1.0
+    b[0, 1, [1, 3]] = 1.0
+    c[0, 1] = [-30.0, -30.0, -10.0, -10.0, 0.8, 1.0]
+    images = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, "height", "width"])
+    out = helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, 300, 6])
+    nodes = [
+        helper.make_node("Shape", ["images"], ["shape"]),
+        helper.make_node("Cast", ["shape"], ["shape_f"], to=TensorProto.FLOAT),
+        helper.make_node("Gather", ["shape_f", "i_h"], ["h"], axis=0),
+        helper.make_node("Gather", ["shape_f", "i_w"], ["w"], axis=0),
+        helper.make_node("Mul", ["w", "a"], ["wa"]),
+        helper.make_node("Mul", ["h", "b"], ["hb"]),
+        helper.make_node("Add", ["wa", "hb"], ["wahb"]),
+        helper.make_node("ReduceMean", ["images"], ["m"], keepdims=0),
+        helper.make_node("Mul", ["m", "zero"], ["z"]),
+        helper.make_node("Add", ["c", "z"], ["cz"]),
+        helper.make_node("Add", ["wahb", "cz"], ["output0"]),
+    ]
+    inits = [
+        numpy_helper.from_array(a, "a"),
+        numpy_helper.from_array(b, "b"),
+        numpy_helper.from_array(c, "c"),
+        numpy_helper.from_array(np.array(2, np.int64), "i_h"),
+        numpy_helper.from_array(np.array(3, np.int64), "i_w"),
+        numpy_helper.from_array(np.array(0.0, np.float32), "zero"),
+    ]
+    graph = helper.make_graph(nodes, name, [images], [out], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="dreamtonav-tests")
+    model.ir_version = 8
+    meta = {"names": "{0: 'ugv', 1: 'quadruped'}", "imgsz": "[320, 320]", "stride": "32", "task": "detect"}
+    for k, v in meta.items():
+        p = model.metadata_props.add()
+        p.key, p.value = k, v
+    onnx.checker.check_model(model)
+    onnx.save(model, os.path.join(OUT, name))
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
     make("yolo-nms-layout.onnx", NMS_ROWS)
     make("yolo-raw-layout.onnx", RAW)
+    make_dynamic("yolo-nms-dynamic.onnx")
     print("wrote", os.path.abspath(OUT))

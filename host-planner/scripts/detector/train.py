@@ -92,7 +92,9 @@ def main():
     m_test = model.val(data=a.data, split="test", imgsz=a.imgsz, batch=16, device="cpu", plots=False,
                        project=a.project, name="test", exist_ok=True)
 
-    raw = model.export(format="onnx", imgsz=a.imgsz, simplify=True, dynamic=False, nms=False, opset=17)
+    # Dynamic height and width: the detector letterboxes a 16:9 frame into the smallest
+    # stride-aligned rectangle (320x192 for imgsz 320) instead of the padded square.
+    raw = model.export(format="onnx", imgsz=a.imgsz, simplify=True, dynamic=True, nms=False, opset=17)
     raw_dst = os.path.join(a.project, a.name, "robot-yolo11n.onnx")
     shutil.move(raw, raw_dst)
     nms_dst = os.path.join(a.project, a.name, "robot-yolo11n-nms.onnx")

@@ -28,6 +28,10 @@ pub struct Detector {
     model: PathBuf,
     input_w: u32,
     input_h: u32,
+    /// The model takes any input height and width (a `dynamic=True` export).
+    dynamic_size: bool,
+    /// The model's largest stride (`stride` metadata, 32 when absent).
+    stride: u32,
     names: Vec<String>,
     config: DetectorConfig,
     input: Vec<f32>,
@@ -67,11 +71,29 @@ impl Detector {
             .map_err(rt_err(&model, "register execution provider"))?;
         let session = builder.commit_from_file(&model).map_err(rt_err(&model, "load model"))?;
 
-        let (input_w, input_h) = input_size(&session, &model)?;
+        let InputSize { width: input_w, height: input_h, dynamic: dynamic_size } = input_size(&session, &model)?;
+        let stride = session
+            .metadata()
+            .ok()
+            .and_then(|m| m.custom("stride"))
+            .and_then(|s| s.trim().parse::<u32>().ok())
+            .filter(|s| *s > 0)
+            .unwrap_or(32);
         let meta_names = session.metadata().ok().and_then(|m| m.custom("names")).and_then(|s| super::parse_names(&s));
         let names = config.class_names.clone().or(meta_names).unwrap_or_default();
         let input = vec![0.0; 3 * input_w as usize * input_h as usize];
-        Ok(Self { session, model, input_w, input_h, names, config: config.clone(), input, last_times: StageTimes::default() })
+        Ok(Self {
+            session,
+            model,
+            input_w,
+            input_h,
+            dynamic_size,
+            stride,
+            names,
+            config: config.clone(),
+            input,
+            last_times: StageTimes::default(),
+        })
     }
 
     /// Class names, indexed by class id (empty if the model has no `names` metadata).
@@ -79,9 +101,26 @@ impl Detector {
         &self.names
     }
 
-    /// The network input size `(width, height)`, px.
+    /// The model's nominal input size `(width, height)`, px: its fixed size, or for a model with
+    /// dynamic sizes the `imgsz` it was trained at.
     pub fn input_size(&self) -> (u32, u32) {
         (self.input_w, self.input_h)
+    }
+
+    /// Whether the model accepts any input height and width.
+    pub fn dynamic_size(&self) -> bool {
+        self.dynamic_size
+    }
+
+    /// Where a `frame_w` x `frame_h` frame lands in the network input. A model with fixed sizes
+    /// gets the full letterbox; one with dynamic sizes the stride-aligned minimal rectangle
+    /// ([`Letterbox::min_rect`]) unless [`DetectorConfig::square_input`] asks for the full one.
+    pub fn letterbox_for(&self, frame_w: u32, frame_h: u32) -> Letterbox {
+        if self.dynamic_size && !self.config.square_input {
+            Letterbox::min_rect(frame_w, frame_h, self.input_w, self.input_h, self.stride)
+        } else {
+            Letterbox::new(frame_w, frame_h, self.input_w, self.input_h)
+        }
     }
 
     /// The model file.
@@ -106,11 +145,12 @@ impl Detector {
         if rgb.len() != expected || width == 0 || height == 0 {
             return Err(DetectError::BadFrame { frame: index, width, height, expected, found: rgb.len() });
         }
-        let lb = Letterbox::new(width, height, self.input_w, self.input_h);
+        let lb = self.letterbox_for(width, height);
+        self.input.resize(lb.tensor_len(), 0.0);
         lb.fill_tensor(rgb, &mut self.input);
         let t1 = Instant::now();
 
-        let shape = [1usize, 3, self.input_h as usize, self.input_w as usize];
+        let shape = [1usize, 3, lb.input_h as usize, lb.input_w as usize];
         let tensor = TensorRef::from_array_view((shape, self.input.as_slice())).map_err(rt_err(&self.model, "make input tensor"))?;
         let outputs = self.session.run(ort::inputs![tensor]).map_err(rt_err(&self.model, "run"))?;
         let t2 = Instant::now();
@@ -145,8 +185,16 @@ impl Detector {
     }
 }
 
+/// The nominal size of a `(N, 3, H, W)` float input.
+struct InputSize {
+    width: u32,
+    height: u32,
+    /// `H` and `W` are both symbolic.
+    dynamic: bool,
+}
+
 /// `(W, H)` of a `(1, 3, H, W)` float input; dynamic sizes fall back to the `imgsz` metadata or 640.
-fn input_size(session: &Session, model: &Path) -> Result<(u32, u32), DetectError> {
+fn input_size(session: &Session, model: &Path) -> Result<InputSize, DetectError> {
     let input = session
         .inputs()
         .first()
@@ -160,7 +208,7 @@ fn input_size(session: &Session, model: &Path) -> Result<(u32, u32), DetectError
     let meta = session.metadata().ok().and_then(|m| m.custom("imgsz")).and_then(|s| parse_imgsz(&s));
     let h = if shape[2] > 0 { shape[2] as u32 } else { meta.map_or(640, |m| m.1) };
     let w = if shape[3] > 0 { shape[3] as u32 } else { meta.map_or(640, |m| m.0) };
-    Ok((w, h))
+    Ok(InputSize { width: w, height: h, dynamic: shape[2] <= 0 && shape[3] <= 0 })
 }
 
 /// `[320, 320]` (ultralytics' `imgsz`, height first) → `(w, h)`.

@@ -58,6 +58,34 @@ impl Letterbox {
         }
     }
 
+    /// The `target_w` x `target_h` letterbox with whole multiples of `stride` of its padding cut
+    /// away: the same scale, the smallest input the network's strides allow (ultralytics'
+    /// `LetterBox(auto=True)`, what its `predict` does for a model with dynamic input sizes). A
+    /// 1280x704 frame and a 320-px model give a 320x192 input instead of 320x320: the same pixels
+    /// of the frame, 40 % less padding to run through the network. `stride` 0 is taken as 1.
+    pub fn min_rect(frame_w: u32, frame_h: u32, target_w: u32, target_h: u32, stride: u32) -> Self {
+        let fw = frame_w.max(1) as f64;
+        let fh = frame_h.max(1) as f64;
+        let r = (target_h as f64 / fh).min(target_w as f64 / fw);
+        let resized_w = ((fw * r).round() as u32).clamp(1, target_w.max(1));
+        let resized_h = ((fh * r).round() as u32).clamp(1, target_h.max(1));
+        let stride = stride.max(1);
+        let (dw, dh) = ((target_w - resized_w) % stride, (target_h - resized_h) % stride);
+        // ultralytics splits the padding as round(d/2 - 0.1) before and round(d/2 + 0.1) after.
+        let before = |d: u32| (d as f64 / 2.0 - 0.1).round().max(0.0) as u32;
+        Self {
+            frame_w,
+            frame_h,
+            input_w: resized_w + dw,
+            input_h: resized_h + dh,
+            scale: r as f32,
+            resized_w,
+            resized_h,
+            pad_left: before(dw),
+            pad_top: before(dh),
+        }
+    }
+
     /// A point in frame pixels → input pixels.
     pub fn input_from_frame(&self, x: f32, y: f32) -> (f32, f32) {
         (x * self.scale + self.pad_left as f32, y * self.scale + self.pad_top as f32)

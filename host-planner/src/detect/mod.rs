@@ -183,6 +183,10 @@ pub struct DetectorConfig {
     pub intra_threads: Option<usize>,
     /// Class names overriding the model's metadata.
     pub class_names: Option<Vec<String>>,
+    /// For a model with dynamic input sizes, pad every frame to the full `imgsz` square (as a
+    /// fixed-size export would) instead of the smallest stride-aligned rectangle. Off by default:
+    /// the rectangle sees the same pixels for less work.
+    pub square_input: bool,
 }
 
 impl DetectorConfig {
@@ -197,6 +201,7 @@ impl DetectorConfig {
             max_detections: 300,
             intra_threads: None,
             class_names: None,
+            square_input: false,
         }
     }
 

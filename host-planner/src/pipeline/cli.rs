@@ -38,6 +38,10 @@ pub struct DetectorArgs {
     /// Execution provider: cpu, cuda[:N], tensorrt[:N], tensorrt-fp16[:N].
     #[arg(long, default_value = "cpu")]
     pub provider: String,
+    /// Pad every frame to the model's full square input even when it accepts any size (the
+    /// default for such a model is the smallest stride-aligned rectangle: same pixels, less work).
+    #[arg(long)]
+    pub square_input: bool,
     /// Take the robot's boxes from a CSV (`frame,x0,y0,x1,y1[,class[,score]]`, pixels) instead of
     /// running the detector.
     #[arg(long, value_name = "CSV")]
@@ -239,10 +243,18 @@ fn detection_source(d: &DetectorArgs) -> Result<DetectionSource, PipelineError> 
     if let Some(b) = &d.boxes {
         return Ok(DetectionSource::BoxesFile(b.clone()));
     }
-    let mut cfg = DetectorConfig::new(super::resolve_model(&d.model));
-    cfg.onnxruntime = d.onnxruntime.clone();
-    cfg.execution_provider = ExecutionProvider::parse(&d.provider)?;
-    Ok(DetectionSource::Model(cfg))
+    Ok(DetectionSource::Model(d.config()?))
+}
+
+impl DetectorArgs {
+    /// The detector these options describe.
+    fn config(&self) -> Result<DetectorConfig, PipelineError> {
+        let mut cfg = DetectorConfig::new(super::resolve_model(&self.model));
+        cfg.onnxruntime = self.onnxruntime.clone();
+        cfg.execution_provider = ExecutionProvider::parse(&self.provider)?;
+        cfg.square_input = self.square_input;
+        Ok(cfg)
+    }
 }
 
 fn now_ms() -> u64 {
@@ -385,9 +397,7 @@ fn make_refiner(name: &str, opts: &[String], detector: &DetectorArgs) -> Result<
     match name {
         "builtin" => {
             // The built-in refiner finds the robot with the same detector the extraction uses.
-            let mut det = DetectorConfig::new(super::resolve_model(&detector.model));
-            det.onnxruntime = detector.onnxruntime.clone();
-            det.execution_provider = ExecutionProvider::parse(&detector.provider).map_err(|e| e.to_string())?;
+            let det = detector.config().map_err(|e| e.to_string())?;
             Ok(Box::new(BuiltinRefiner::new(BuiltinRefinerConfig { detector: Some(det), ..BuiltinRefinerConfig::default() })))
         }
         "openai" => {
@@ -543,7 +553,7 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<ExitCode> {
         no_cache: true,
         cache_dir: None,
         out: a.out.clone(),
-        detector: DetectorArgs { model: PathBuf::from(SHIPPED_MODEL), onnxruntime: None, provider: "cpu".into(), boxes: None },
+        detector: DetectorArgs { model: PathBuf::from(SHIPPED_MODEL), onnxruntime: None, provider: "cpu".into(), boxes: None, square_input: false },
         extraction: ExtractionArgs { method: MethodArg::GroundFit, max_gap_frames: 8, goal_tolerance_m: 0.05, speed_m_s: None, no_video: false, json: a.json },
     };
     let code = run_plan(&plan)?;
