@@ -361,12 +361,8 @@ fn run_extraction(c: Common<'_>, d: &DetectorArgs, e: &ExtractionArgs, progress:
 /// Runs `dreamtonav extract`.
 pub fn run_extract(a: &ExtractArgs) -> anyhow::Result<ExitCode> {
     let json_out = a.extraction.json;
-    let robot = match load_robot(&a.robot) {
-        Ok(r) => r,
-        Err(m) => return Ok(fail(json_out, exit_code::BAD_INPUT, &m)),
-    };
-    let camera = match load_camera(&a.camera) {
-        Ok(c) => c,
+    let (robot, camera) = match load_robot(&a.robot).and_then(|r| Ok((r, load_camera(&a.camera)?))) {
+        Ok(rc) => rc,
         Err(m) => return Ok(fail(json_out, exit_code::BAD_INPUT, &m)),
     };
     let mut progress = Progress::new(json_out);
@@ -441,12 +437,8 @@ fn dream_camera(captured: &CameraConfig, dream: &Dream) -> CameraConfig {
 /// Runs `dreamtonav plan`.
 pub fn run_plan(a: &PlanArgs) -> anyhow::Result<ExitCode> {
     let json_out = a.extraction.json;
-    let robot = match load_robot(&a.robot) {
-        Ok(r) => r,
-        Err(m) => return Ok(fail(json_out, exit_code::BAD_INPUT, &m)),
-    };
-    let camera = match load_camera(&a.camera) {
-        Ok(c) => c,
+    let (robot, camera) = match load_robot(&a.robot).and_then(|r| Ok((r, load_camera(&a.camera)?))) {
+        Ok(rc) => rc,
         Err(m) => return Ok(fail(json_out, exit_code::BAD_INPUT, &m)),
     };
     let scene_bytes = match std::fs::read(&a.image) {
