@@ -23,11 +23,12 @@ for line in open(sys.argv[1]):
     parts = line.split()
     if len(parts) < 2 or "=" not in parts[1]:
         continue
-    rows[parts[0]] = {k: float(v) for k, v in (p.split("=") for p in parts[1:])}
+    rows[parts[0]] = {k: v for k, v in (p.split("=", 1) for p in parts[1:] if "=" in p)}
 if "rust-ort" in rows:
-    r = rows["rust-ort"]["total_ms"]
+    r = float(rows["rust-ort"]["total_ms"])
     for k in ("ort-python", "ultralytics"):
         if k in rows:
-            print(f"speed-up of rust-ort over {k}: {rows[k]['total_ms'] / r:.2f}x")
+            print(f"speed-up of rust-ort over {k}: {float(rows[k]['total_ms']) / r:.2f}x "
+                  f"(inputs: rust {rows['rust-ort'].get('input', '?')}, {k} {rows[k].get('input', '?')})")
 EOF
 rm -f "$out"

@@ -95,6 +95,7 @@ def main():
     # Dynamic height and width: the detector letterboxes a 16:9 frame into the smallest
     # stride-aligned rectangle (320x192 for imgsz 320) instead of the padded square.
     raw = model.export(format="onnx", imgsz=a.imgsz, simplify=True, dynamic=True, nms=False, opset=17)
+    os.makedirs(os.path.join(a.project, a.name), exist_ok=True)  # --eval-only has no training run
     raw_dst = os.path.join(a.project, a.name, "robot-yolo11n.onnx")
     shutil.move(raw, raw_dst)
     nms_dst = os.path.join(a.project, a.name, "robot-yolo11n-nms.onnx")
@@ -120,7 +121,7 @@ def main():
         "model": "YOLO11n (ultralytics yolo11n.yaml), trained from random initialisation"
                  + (f", then fine-tuned from {os.path.relpath(a.init, HERE)}" if a.init else ""),
         "imgsz": a.imgsz,
-        "train_wall_s": round(train_s),
+        "train_wall_s": None if a.eval_only else round(train_s),
         "epochs_run": _epochs_run(os.path.join(a.project, a.name)),
         "seed": a.seed,
         "val": per_class(m_val, names),
