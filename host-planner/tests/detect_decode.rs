@@ -163,6 +163,15 @@ fn min_rect_letterbox_matches_ultralytics_auto() {
     assert_eq!((sq.scale, sq.resized_w, sq.resized_h), (re.scale, re.resized_w, re.resized_h));
 }
 
+/// A frame point lands inside the network input and maps back to itself.
+fn assert_point_round_trip(lb: &Letterbox, x: f32, y: f32) {
+    let (ix, iy) = lb.input_from_frame(x, y);
+    let size = (lb.frame_w, lb.frame_h, lb.input_w, lb.input_h);
+    assert!((0.0..=lb.input_w as f32).contains(&ix) && (0.0..=lb.input_h as f32).contains(&iy), "{size:?}: ({ix}, {iy})");
+    let (bx, by) = lb.frame_from_input(ix, iy);
+    assert!(close(bx, x, 1e-2 * (1.0 + x.abs() * 1e-3)) && close(by, y, 1e-2 * (1.0 + y.abs() * 1e-3)), "{size:?}");
+}
+
 #[test]
 fn min_rect_round_trip_stays_inside_the_input() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -173,10 +182,7 @@ fn min_rect_round_trip_stays_inside_the_input() {
         assert!(lb.input_w <= 320 && lb.input_h <= 320 && lb.input_w >= lb.resized_w && lb.input_h >= lb.resized_h);
         assert!(lb.input_w.is_multiple_of(32) && lb.input_h.is_multiple_of(32), "{fw}x{fh}: {lb:?}");
         let (x, y) = (rng.random_range(0.0..fw as f32), rng.random_range(0.0..fh as f32));
-        let (ix, iy) = lb.input_from_frame(x, y);
-        assert!((0.0..=lb.input_w as f32).contains(&ix) && (0.0..=lb.input_h as f32).contains(&iy), "{fw}x{fh}");
-        let (bx, by) = lb.frame_from_input(ix, iy);
-        assert!(close(bx, x, 1e-2 * (1.0 + x.abs() * 1e-3)) && close(by, y, 1e-2 * (1.0 + y.abs() * 1e-3)), "{fw}x{fh}");
+        assert_point_round_trip(&lb, x, y);
         // The tensor fills without a size mismatch.
         let rgb = vec![200u8; (fw * fh * 3) as usize];
         let mut t = vec![0.0f32; lb.tensor_len()];
@@ -193,10 +199,7 @@ fn letterbox_round_trip_points_and_boxes() {
         let lb = Letterbox::new(fw, fh, 320, 320);
         let x = rng.random_range(0.0..fw as f32);
         let y = rng.random_range(0.0..fh as f32);
-        let (ix, iy) = lb.input_from_frame(x, y);
-        assert!((0.0..=320.0).contains(&ix) && (0.0..=320.0).contains(&iy), "{fw}x{fh}: ({ix}, {iy})");
-        let (bx, by) = lb.frame_from_input(ix, iy);
-        assert!(close(bx, x, 1e-2 * (1.0 + x.abs() * 1e-3)) && close(by, y, 1e-2 * (1.0 + y.abs() * 1e-3)), "{fw}x{fh}");
+        assert_point_round_trip(&lb, x, y);
         let b = BoxXyxy { x0: x * 0.5, y0: y * 0.5, x1: x, y1: y };
         let (a0, b0) = lb.input_from_frame(b.x0, b.y0);
         let (a1, b1) = lb.input_from_frame(b.x1, b.y1);

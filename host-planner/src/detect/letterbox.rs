@@ -38,24 +38,7 @@ pub struct Letterbox {
 impl Letterbox {
     /// The letterbox that fits a `frame_w` x `frame_h` frame into `input_w` x `input_h`.
     pub fn new(frame_w: u32, frame_h: u32, input_w: u32, input_h: u32) -> Self {
-        let fw = frame_w.max(1) as f64;
-        let fh = frame_h.max(1) as f64;
-        let r = (input_h as f64 / fh).min(input_w as f64 / fw);
-        let resized_w = ((fw * r).round() as u32).clamp(1, input_w.max(1));
-        let resized_h = ((fh * r).round() as u32).clamp(1, input_h.max(1));
-        let dw = (input_w - resized_w) as f64 / 2.0;
-        let dh = (input_h - resized_h) as f64 / 2.0;
-        Self {
-            frame_w,
-            frame_h,
-            input_w,
-            input_h,
-            scale: r as f32,
-            resized_w,
-            resized_h,
-            pad_left: (dw - 0.1).round().max(0.0) as u32,
-            pad_top: (dh - 0.1).round().max(0.0) as u32,
-        }
+        Self::fit(frame_w, frame_h, input_w, input_h, None)
     }
 
     /// The `target_w` x `target_h` letterbox with whole multiples of `stride` of its padding cut
@@ -64,13 +47,21 @@ impl Letterbox {
     /// 1280x704 frame and a 320-px model give a 320x192 input instead of 320x320: the same pixels
     /// of the frame, 40 % less padding to run through the network. `stride` 0 is taken as 1.
     pub fn min_rect(frame_w: u32, frame_h: u32, target_w: u32, target_h: u32, stride: u32) -> Self {
+        Self::fit(frame_w, frame_h, target_w, target_h, Some(stride.max(1)))
+    }
+
+    /// Scale into `target_w` x `target_h`; keep all the padding (`None`) or only what is left
+    /// after whole multiples of the stride are cut away.
+    fn fit(frame_w: u32, frame_h: u32, target_w: u32, target_h: u32, stride: Option<u32>) -> Self {
         let fw = frame_w.max(1) as f64;
         let fh = frame_h.max(1) as f64;
         let r = (target_h as f64 / fh).min(target_w as f64 / fw);
         let resized_w = ((fw * r).round() as u32).clamp(1, target_w.max(1));
         let resized_h = ((fh * r).round() as u32).clamp(1, target_h.max(1));
-        let stride = stride.max(1);
-        let (dw, dh) = ((target_w - resized_w) % stride, (target_h - resized_h) % stride);
+        let (mut dw, mut dh) = (target_w - resized_w, target_h - resized_h);
+        if let Some(s) = stride {
+            (dw, dh) = (dw % s, dh % s);
+        }
         // ultralytics splits the padding as round(d/2 - 0.1) before and round(d/2 + 0.1) after.
         let before = |d: u32| (d as f64 / 2.0 - 0.1).round().max(0.0) as u32;
         Self {
