@@ -60,6 +60,13 @@ fn errors_have_documented_exit_codes_and_json() {
     let out = bin().args(["demo", "--example", "no-such-scene", "--out"]).arg(dir.join("d")).output().unwrap();
     assert_eq!(out.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&out.stderr).contains("ugv-red-blue"), "lists the examples");
+    // A missing detector model: exit 5 (missing dependency) before anything is dreamed; the
+    // message names the file.
+    let out = bin().args(["demo", "--json", "--model", "/nonexistent/robot.onnx", "--out"]).arg(dir.join("m")).output().unwrap();
+    assert_eq!(out.status.code(), Some(5));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["error"].as_str().unwrap().contains("/nonexistent/robot.onnx"), "{v}");
+    assert!(!dir.join("m").join("dream").exists(), "nothing is dreamed without a detector");
     // Bad command line: clap's 2.
     assert_eq!(bin().args(["extract", "--video"]).output().unwrap().status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);

@@ -183,6 +183,15 @@ pub struct DemoArgs {
     /// plan (executed.csv, executed_vs_plan.png, report.json's "execution").
     #[arg(long)]
     pub execute: bool,
+    /// The YOLO ONNX model (e.g. one you trained with host-planner/scripts/detector).
+    #[arg(long, value_name = "FILE", default_value = SHIPPED_MODEL)]
+    pub model: PathBuf,
+    /// The ONNX Runtime library (file or folder); default: ORT_DYLIB_PATH, then pip's onnxruntime.
+    #[arg(long, value_name = "PATH")]
+    pub onnxruntime: Option<PathBuf>,
+    /// Execution provider: cpu, cuda[:N], tensorrt[:N], tensorrt-fp16[:N].
+    #[arg(long, default_value = "cpu")]
+    pub provider: String,
 }
 
 struct Progress {
@@ -445,6 +454,11 @@ pub fn run_plan(a: &PlanArgs) -> anyhow::Result<ExitCode> {
         Ok(b) => b,
         Err(e) => return Ok(fail(json_out, exit_code::BAD_INPUT, &format!("{}: {e}", a.image.display()))),
     };
+    // A missing detector fails before the refiner and the dreamer spend anything.
+    let model = super::resolve_model(&a.detector.model);
+    if a.detector.boxes.is_none() && !model.is_file() {
+        return Ok(fail(json_out, exit_code::MISSING_DEPENDENCY, &crate::detect::DetectError::ModelNotFound { path: model }.to_string()));
+    }
     let refiner = match make_refiner(&a.refiner, &a.refiner_opts, &a.detector) {
         Ok(r) => r,
         Err(m) => return Ok(fail(json_out, exit_code::BAD_INPUT, &m)),
@@ -545,7 +559,7 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<ExitCode> {
         no_cache: true,
         cache_dir: None,
         out: a.out.clone(),
-        detector: DetectorArgs { model: PathBuf::from(SHIPPED_MODEL), onnxruntime: None, provider: "cpu".into(), boxes: None, square_input: false },
+        detector: DetectorArgs { model: a.model.clone(), onnxruntime: a.onnxruntime.clone(), provider: a.provider.clone(), boxes: None, square_input: false },
         extraction: ExtractionArgs { method: MethodArg::GroundFit, max_gap_frames: 8, goal_tolerance_m: 0.05, speed_m_s: None, no_video: false, json: a.json },
     };
     let code = run_plan(&plan)?;
