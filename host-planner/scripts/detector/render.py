@@ -335,6 +335,7 @@ def render_scene(
     min_visible_px: int = 12,
     rng: Optional[np.random.Generator] = None,
     visible_fraction: bool = False,
+    return_masks: bool = False,
 ):
     """Render one scene and return ``(rgb_image, [GroundTruthBox, ...])``.
 
@@ -343,6 +344,7 @@ def render_scene(
     rendered alone to report how much of it is occluded (one more render per robot; otherwise
     the fraction is reported as 1.0). ``background_rgb`` fills pixels that show no object (the
     sky); ``rng`` drives joint noise. Robot models are loaded once per process and reused.
+    With ``return_masks`` a third value is returned: each boxed robot's visible-pixel mask.
     """
     sess = _session()
     c = sess.client
@@ -366,7 +368,7 @@ def render_scene(
     if background_rgb is not None:
         img[seg < 0] = np.asarray(background_rgb, dtype=np.uint8)
 
-    boxes = []
+    boxes, masks = [], []
     for r, uid in zip(robots, robot_uids):
         mask = seg == uid
         n_vis = int(mask.sum())
@@ -378,8 +380,11 @@ def render_scene(
             alone = _alone_pixels(sess, intrinsics, view, proj, uid)
             frac = n_vis / alone if alone > 0 else 0.0
         boxes.append(GroundTruthBox(ROBOT_MODELS[r.model][1], *bb, visible_fraction=min(1.0, frac), model=r.model))
+        masks.append(mask)
     for uid in object_uids:
         p.removeBody(uid, physicsClientId=c)
+    if return_masks:
+        return img, boxes, masks
     return img, boxes
 
 

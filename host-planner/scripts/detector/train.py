@@ -58,7 +58,8 @@ def main():
     ap.add_argument("--eval-only", default="", help="skip training; evaluate/export this .pt")
     ap.add_argument("--init", default="", help="start from this project's own .pt (e.g. stage 1) instead of random")
     ap.add_argument("--lr0", type=float, default=0.002)
-    ap.add_argument("--extra-test", default="", help="also report the ONNX model on this data.yaml's test split")
+    ap.add_argument("--extra-test", action="append", default=[],
+                    help="also report the ONNX model on this data.yaml's test split (repeatable)")
     ap.add_argument("--close-mosaic", type=int, default=3)
     a = ap.parse_args()
 
@@ -110,12 +111,12 @@ def main():
     m_onnx = YOLO(raw_dst, task="detect").val(data=a.data, split="test", imgsz=a.imgsz, batch=1, device="cpu",
                                               plots=False, project=a.project, name="test_onnx", exist_ok=True)
 
-    extra = None
-    if a.extra_test:
-        m_extra = YOLO(raw_dst, task="detect").val(data=a.extra_test, split="test", imgsz=a.imgsz, batch=1,
+    extras = []
+    for data in a.extra_test:
+        m_extra = YOLO(raw_dst, task="detect").val(data=data, split="test", imgsz=a.imgsz, batch=1,
                                                    device="cpu", plots=False, project=a.project,
                                                    name="extra_test_onnx", exist_ok=True)
-        extra = {"data": os.path.relpath(a.extra_test, HERE), **per_class(m_extra, names)}
+        extras.append({"data": os.path.relpath(data, HERE), **per_class(m_extra, names)})
 
     report = {
         "model": "YOLO11n (ultralytics yolo11n.yaml), trained from random initialisation"
@@ -128,8 +129,9 @@ def main():
         "test_heldout_pt": per_class(m_test, names),
         "test_heldout_onnx": per_class(m_onnx, names),
     }
-    if extra is not None:
-        report["extra_test_onnx"] = extra
+    if extras:  # the first under its old key (the broad set in run_all.sh), all of them in a list
+        report["extra_test_onnx"] = extras[0]
+        report["extra_tests_onnx"] = extras
     out_json = os.path.join(a.project, a.name, "metrics.json")
     with open(out_json, "w") as f:
         json.dump(report, f, indent=2)
