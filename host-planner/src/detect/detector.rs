@@ -1,4 +1,6 @@
-//! The ONNX Runtime session around a YOLO model: letterbox → run → decode → frame pixels.
+//! The inference session around a YOLO model: letterbox → run → decode → frame pixels. ONNX
+//! Runtime runs it, or OpenVINO for [`ExecutionProvider::OpenVino`] (the metadata is read by
+//! ONNX Runtime either way).
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -7,6 +9,7 @@ use ort::session::Session;
 use ort::value::TensorRef;
 
 use super::decode::{decode_nms, decode_raw, Candidate, OutputLayout};
+use super::openvino::OpenVinoEngine;
 use super::{runtime, Detection, DetectError, DetectorConfig, ExecutionProvider, Letterbox};
 use crate::video::Frame;
 
@@ -15,7 +18,7 @@ use crate::video::Frame;
 pub struct StageTimes {
     /// Letterbox + normalisation into the input tensor.
     pub preprocess: Duration,
-    /// `Session::run`.
+    /// The runtime's run (ONNX Runtime's `Session::run`, or OpenVINO's `infer`).
     pub inference: Duration,
     /// Decoding, NMS and mapping boxes back to the frame.
     pub postprocess: Duration,
@@ -24,7 +27,7 @@ pub struct StageTimes {
 /// A loaded YOLO detector. Not `Sync`: one per thread.
 #[derive(Debug)]
 pub struct Detector {
-    session: Session,
+    engine: Engine,
     model: PathBuf,
     input_w: u32,
     input_h: u32,
@@ -35,7 +38,16 @@ pub struct Detector {
     names: Vec<String>,
     config: DetectorConfig,
     input: Vec<f32>,
+    /// OpenVINO's output, copied out of its tensor.
+    output: Vec<f32>,
     last_times: StageTimes,
+}
+
+/// What runs the network.
+#[derive(Debug)]
+enum Engine {
+    Ort(Session),
+    OpenVino(OpenVinoEngine),
 }
 
 fn rt_err<R>(path: &Path, stage: &'static str) -> impl Fn(ort::Error<R>) -> DetectError + use<R> {
@@ -53,6 +65,17 @@ impl Detector {
         }
         let env = runtime::environment(config.onnxruntime.as_deref())?;
         let mut builder = Session::builder(&env).map_err(rt_err(&model, "create session options"))?;
+        if let ExecutionProvider::OpenVino { bf16 } = config.execution_provider {
+            let engine = OpenVinoEngine::new(&model, config.openvino.as_deref(), bf16, config.intra_threads)?;
+            // ONNX Runtime reads the metadata (no optimisations: the session never runs).
+            let meta = builder
+                .with_optimization_level(ort::session::builder::GraphOptimizationLevel::Disable)
+                .map_err(rt_err(&model, "create session options"))?
+                .commit_from_file(&model)
+                .map_err(rt_err(&model, "load model"))?;
+            let info = ModelInfo::read(&meta, &model, config)?;
+            return Ok(Self::assemble(Engine::OpenVino(engine), info, config));
+        }
         if let Some(n) = config.intra_threads {
             builder = builder.with_intra_threads(n).map_err(rt_err(&model, "set intra-op threads"))?;
         }
@@ -65,35 +88,31 @@ impl Detector {
                 ort::ep::TensorRT::default().with_device_id(*device_id).with_fp16(*fp16).build().error_on_failure(),
                 ort::ep::CUDA::default().with_device_id(*device_id).build(),
             ],
+            ExecutionProvider::OpenVino { .. } => Vec::new(), // returned above
         };
         builder = builder
             .with_execution_providers(eps)
             .map_err(rt_err(&model, "register execution provider"))?;
         let session = builder.commit_from_file(&model).map_err(rt_err(&model, "load model"))?;
+        let info = ModelInfo::read(&session, &model, config)?;
+        Ok(Self::assemble(Engine::Ort(session), info, config))
+    }
 
-        let InputSize { width: input_w, height: input_h, dynamic: dynamic_size } = input_size(&session, &model)?;
-        let stride = session
-            .metadata()
-            .ok()
-            .and_then(|m| m.custom("stride"))
-            .and_then(|s| s.trim().parse::<u32>().ok())
-            .filter(|s| *s > 0)
-            .unwrap_or(32);
-        let meta_names = session.metadata().ok().and_then(|m| m.custom("names")).and_then(|s| super::parse_names(&s));
-        let names = config.class_names.clone().or(meta_names).unwrap_or_default();
-        let input = vec![0.0; 3 * input_w as usize * input_h as usize];
-        Ok(Self {
-            session,
-            model,
+    fn assemble(engine: Engine, info: ModelInfo, config: &DetectorConfig) -> Self {
+        let ModelInfo { size: InputSize { width: input_w, height: input_h, dynamic: dynamic_size }, stride, names } = info;
+        Self {
+            engine,
+            model: config.model.clone(),
             input_w,
             input_h,
             dynamic_size,
             stride,
             names,
             config: config.clone(),
-            input,
+            input: vec![0.0; 3 * input_w as usize * input_h as usize],
+            output: Vec::new(),
             last_times: StageTimes::default(),
-        })
+        }
     }
 
     /// Class names, indexed by class id (empty if the model has no `names` metadata).
@@ -150,38 +169,73 @@ impl Detector {
         lb.fill_tensor(rgb, &mut self.input);
         let t1 = Instant::now();
 
-        let shape = [1usize, 3, lb.input_h as usize, lb.input_w as usize];
-        let tensor = TensorRef::from_array_view((shape, self.input.as_slice())).map_err(rt_err(&self.model, "make input tensor"))?;
-        let outputs = self.session.run(ort::inputs![tensor]).map_err(rt_err(&self.model, "run"))?;
+        let (h, w) = (lb.input_h as usize, lb.input_w as usize);
+        let session = match &mut self.engine {
+            Engine::Ort(session) => session,
+            Engine::OpenVino(engine) => {
+                let dims = engine.run(h, w, &self.input, &mut self.output)?;
+                let t2 = Instant::now();
+                let dets = decode(&self.names, &self.config, &lb, &dims, &self.output)?;
+                self.last_times = StageTimes { preprocess: t1 - t0, inference: t2 - t1, postprocess: t2.elapsed() };
+                return Ok(dets);
+            }
+        };
+        let tensor = TensorRef::from_array_view(([1usize, 3, h, w], self.input.as_slice())).map_err(rt_err(&self.model, "make input tensor"))?;
+        let outputs = session.run(ort::inputs![tensor]).map_err(rt_err(&self.model, "run"))?;
         let t2 = Instant::now();
         let (out_shape, data) = outputs[0].try_extract_tensor::<f32>().map_err(rt_err(&self.model, "read output"))?;
         let dims: Vec<usize> = out_shape.iter().map(|d| (*d).max(0) as usize).collect();
-        let classes = (!self.names.is_empty()).then_some(self.names.len());
-        let layout = OutputLayout::from_shape(&dims, classes)?;
-        let view = ndarray::ArrayView3::from_shape((dims[0], dims[1], dims[2]), data)
-            .map_err(|e| DetectError::UnsupportedOutput { shape: dims.clone(), expected: e.to_string() })?;
-        let cands = match layout {
-            OutputLayout::Raw { .. } => decode_raw(view, self.config.confidence, self.config.iou, self.config.max_detections)?,
-            OutputLayout::Nms { .. } => decode_nms(view, self.config.confidence, self.config.max_detections)?,
-        };
+        let dets = decode(&self.names, &self.config, &lb, &dims, data)?;
         drop(outputs);
-        let dets = self.to_frame(&lb, cands);
-        let t3 = Instant::now();
-        self.last_times = StageTimes { preprocess: t1 - t0, inference: t2 - t1, postprocess: t3 - t2 };
+        self.last_times = StageTimes { preprocess: t1 - t0, inference: t2 - t1, postprocess: t2.elapsed() };
         Ok(dets)
     }
+}
 
-    fn to_frame(&self, lb: &Letterbox, cands: Vec<Candidate>) -> Vec<Detection> {
-        cands
-            .into_iter()
-            .map(|c| Detection {
-                class_id: c.class_id,
-                class_name: self.names.get(c.class_id).cloned().unwrap_or_else(|| format!("class{}", c.class_id)),
-                score: c.score,
-                bbox: lb.box_frame_from_input(c.bbox),
-            })
-            .filter(|d| d.bbox.area() > 0.0)
-            .collect()
+/// The network's first output (shape `dims`) to detections in frame pixels, best first.
+fn decode(names: &[String], config: &DetectorConfig, lb: &Letterbox, dims: &[usize], data: &[f32]) -> Result<Vec<Detection>, DetectError> {
+    let classes = (!names.is_empty()).then_some(names.len());
+    let layout = OutputLayout::from_shape(dims, classes)?;
+    let view = ndarray::ArrayView3::from_shape((dims[0], dims[1], dims[2]), data)
+        .map_err(|e| DetectError::UnsupportedOutput { shape: dims.to_vec(), expected: e.to_string() })?;
+    let cands: Vec<Candidate> = match layout {
+        OutputLayout::Raw { .. } => decode_raw(view, config.confidence, config.iou, config.max_detections)?,
+        OutputLayout::Nms { .. } => decode_nms(view, config.confidence, config.max_detections)?,
+    };
+    Ok(cands
+        .into_iter()
+        .map(|c| Detection {
+            class_id: c.class_id,
+            class_name: names.get(c.class_id).cloned().unwrap_or_else(|| format!("class{}", c.class_id)),
+            score: c.score,
+            bbox: lb.box_frame_from_input(c.bbox),
+        })
+        .filter(|d| d.bbox.area() > 0.0)
+        .collect())
+}
+
+/// What the detector takes from the model file.
+struct ModelInfo {
+    size: InputSize,
+    /// `stride` metadata (32 when absent).
+    stride: u32,
+    /// The config's class names, else the `names` metadata, else none.
+    names: Vec<String>,
+}
+
+impl ModelInfo {
+    fn read(session: &Session, model: &Path, config: &DetectorConfig) -> Result<Self, DetectError> {
+        let size = input_size(session, model)?;
+        let stride = session
+            .metadata()
+            .ok()
+            .and_then(|m| m.custom("stride"))
+            .and_then(|s| s.trim().parse::<u32>().ok())
+            .filter(|s| *s > 0)
+            .unwrap_or(32);
+        let meta_names = session.metadata().ok().and_then(|m| m.custom("names")).and_then(|s| super::parse_names(&s));
+        let names = config.class_names.clone().or(meta_names).unwrap_or_default();
+        Ok(Self { size, stride, names })
     }
 }
 

@@ -14,7 +14,8 @@
 //! ONNX Runtime is loaded at run time from the shared library that the PyPI wheel ships
 //! (`pip install onnxruntime==1.31.1`); see [`runtime`] for where it is looked for. CPU by
 //! default; [`ExecutionProvider::Cuda`] and [`ExecutionProvider::TensorRt`] need a GPU build of
-//! the library (`pip install onnxruntime-gpu==1.31.1`).
+//! the library (`pip install onnxruntime-gpu==1.31.1`). [`ExecutionProvider::OpenVino`] runs the
+//! same model through Intel's OpenVINO runtime on the CPU instead ([`openvino`]).
 //!
 //! The shipped model, `host-planner/models/robot-yolo11n.onnx`, is trained on rendered scenes by
 //! `host-planner/scripts/detector/` (see its data card, `models/robot-yolo11n.md`).
@@ -35,6 +36,7 @@ pub mod decode;
 mod detector;
 mod letterbox;
 mod names;
+pub mod openvino;
 pub mod runtime;
 pub mod track;
 
@@ -141,6 +143,12 @@ pub enum ExecutionProvider {
         /// Build FP16 engines.
         fp16: bool,
     },
+    /// Not an ONNX Runtime provider: the same model through Intel's OpenVINO runtime on the CPU
+    /// (`pip install openvino==2025.4.0`; see [`openvino`]).
+    OpenVino {
+        /// Run in BF16 where the CPU has it (AMX, AVX-512 BF16); FP32 otherwise.
+        bf16: bool,
+    },
 }
 
 impl ExecutionProvider {
@@ -150,7 +158,7 @@ impl ExecutionProvider {
         let (name, id) = t.split_once(':').unwrap_or((t.as_str(), "0"));
         let bad = || DetectError::BadConfig {
             field: "execution_provider".to_string(),
-            expected: "cpu, cuda[:N], tensorrt[:N] or tensorrt-fp16[:N]".to_string(),
+            expected: "cpu, cuda[:N], tensorrt[:N], tensorrt-fp16[:N], openvino or openvino-bf16".to_string(),
             found: text.to_string(),
         };
         let device_id: i32 = id.parse().map_err(|_| bad())?;
@@ -159,6 +167,8 @@ impl ExecutionProvider {
             "cuda" => Ok(Self::Cuda { device_id }),
             "tensorrt" | "trt" => Ok(Self::TensorRt { device_id, fp16: false }),
             "tensorrt-fp16" | "trt-fp16" => Ok(Self::TensorRt { device_id, fp16: true }),
+            "openvino" if !t.contains(':') => Ok(Self::OpenVino { bf16: false }),
+            "openvino-bf16" if !t.contains(':') => Ok(Self::OpenVino { bf16: true }),
             _ => Err(bad()),
         }
     }
@@ -173,6 +183,9 @@ pub struct DetectorConfig {
     pub onnxruntime: Option<PathBuf>,
     /// Execution provider.
     pub execution_provider: ExecutionProvider,
+    /// The OpenVINO C library (file, or folder with it) for [`ExecutionProvider::OpenVino`];
+    /// `None` searches (see [`openvino`]).
+    pub openvino: Option<PathBuf>,
     /// Minimum class score kept, `[0, 1]`.
     pub confidence: f32,
     /// IoU above which NMS drops a lower-scoring box of the same class, `[0, 1]`.
@@ -196,6 +209,7 @@ impl DetectorConfig {
             model: model.into(),
             onnxruntime: None,
             execution_provider: ExecutionProvider::Cpu,
+            openvino: None,
             confidence: 0.25,
             iou: 0.45,
             max_detections: 300,
@@ -260,6 +274,25 @@ pub enum DetectError {
         path = path.display()
     )]
     OnnxRuntimeLoad {
+        /// The library file.
+        path: PathBuf,
+        /// What the loader said.
+        message: String,
+    },
+    /// No OpenVINO library was found ([`ExecutionProvider::OpenVino`]).
+    #[error(
+        "OpenVINO library not found (looked in: {searched}). Install it with `pip install {pip}`, \
+         or point OPENVINO_LIB_PATH (or the detector's `openvino` setting) at libopenvino_c.so",
+        searched = searched.join("; "),
+        pip = openvino::PIP_PACKAGE
+    )]
+    OpenVinoMissing {
+        /// Where we looked.
+        searched: Vec<String>,
+    },
+    /// The OpenVINO library was found but could not be loaded.
+    #[error("{path}: could not load the OpenVINO library: {message}", path = path.display())]
+    OpenVinoLoad {
         /// The library file.
         path: PathBuf,
         /// What the loader said.

@@ -36,12 +36,18 @@ fn is_library_name(name: &str) -> bool {
 
 /// The library inside `dir` (or `dir/capi`), highest version first.
 fn library_in_dir(dir: &Path) -> Option<PathBuf> {
-    for d in [dir.to_path_buf(), dir.join("capi"), dir.join("onnxruntime").join("capi")] {
+    newest_library([dir.to_path_buf(), dir.join("capi"), dir.join("onnxruntime").join("capi")], is_library_name)
+}
+
+/// In the first of `dirs` that holds any, the file whose name `is_name` accepts with the
+/// highest version in its name.
+pub(crate) fn newest_library(dirs: impl IntoIterator<Item = PathBuf>, is_name: fn(&str) -> bool) -> Option<PathBuf> {
+    for d in dirs {
         let Ok(entries) = std::fs::read_dir(&d) else { continue };
         let mut libs: Vec<PathBuf> = entries
             .filter_map(|e| e.ok())
             .map(|e| e.path())
-            .filter(|p| p.is_file() && p.file_name().and_then(|n| n.to_str()).is_some_and(is_library_name))
+            .filter(|p| p.is_file() && p.file_name().and_then(|n| n.to_str()).is_some_and(is_name))
             .collect();
         libs.sort_by_key(|p| std::cmp::Reverse(version_key(p)));
         if let Some(l) = libs.into_iter().next() {
@@ -58,18 +64,24 @@ fn version_key(p: &Path) -> Vec<u32> {
 
 /// A configured or environment path: a library file, or a folder with one.
 fn resolve(path: &Path) -> Option<PathBuf> {
+    resolve_with(path, library_in_dir)
+}
+
+/// `path` itself if it is a file, else what `library_in` finds in the folder.
+pub(crate) fn resolve_with(path: &Path, library_in: fn(&Path) -> Option<PathBuf>) -> Option<PathBuf> {
     if path.is_file() {
         Some(path.to_path_buf())
     } else if path.is_dir() {
-        library_in_dir(path)
+        library_in(path)
     } else {
         None
     }
 }
 
-fn python_package_dir() -> Option<PathBuf> {
+/// The folder of the Python package `package` as `python3` on `PATH` imports it.
+pub(crate) fn python_package_dir(package: &str) -> Option<PathBuf> {
     let out = Command::new("python3")
-        .args(["-c", "import onnxruntime, os; print(os.path.dirname(onnxruntime.__file__))"])
+        .args(["-c", &format!("import {package}, os; print(os.path.dirname({package}.__file__))")])
         .stdin(Stdio::null())
         .stderr(Stdio::null())
         .output()
@@ -96,7 +108,9 @@ fn python_roots() -> Vec<PathBuf> {
     roots
 }
 
-fn scan_site_packages(searched: &mut Vec<String>) -> Option<PathBuf> {
+/// The first `site-packages`/`dist-packages` folder of [`python_roots`] whose `package` folder
+/// holds a library that `library_in` finds.
+pub(crate) fn scan_site_packages(package: &str, searched: &mut Vec<String>, library_in: fn(&Path) -> Option<PathBuf>) -> Option<PathBuf> {
     for root in python_roots() {
         let Ok(entries) = std::fs::read_dir(&root) else { continue };
         let mut pythons: Vec<PathBuf> = entries
@@ -107,13 +121,13 @@ fn scan_site_packages(searched: &mut Vec<String>) -> Option<PathBuf> {
         pythons.sort();
         for py in pythons {
             for sp in ["site-packages", "dist-packages"] {
-                let dir = py.join(sp).join("onnxruntime");
-                if let Some(l) = library_in_dir(&dir) {
+                let dir = py.join(sp).join(package);
+                if let Some(l) = library_in(&dir) {
                     return Some(l);
                 }
             }
         }
-        searched.push(format!("{}/python3*/{{site,dist}}-packages/onnxruntime/capi", root.display()));
+        searched.push(format!("{}/python3*/{{site,dist}}-packages/{package}", root.display()));
     }
     None
 }
@@ -133,7 +147,7 @@ pub fn find_onnxruntime(configured: Option<&Path>) -> Result<PathBuf, DetectErro
         }
         searched.push(format!("ORT_DYLIB_PATH={}", p.display()));
     }
-    match python_package_dir() {
+    match python_package_dir("onnxruntime") {
         Some(dir) => {
             if let Some(l) = library_in_dir(&dir) {
                 return Ok(l);
@@ -142,7 +156,7 @@ pub fn find_onnxruntime(configured: Option<&Path>) -> Result<PathBuf, DetectErro
         }
         None => searched.push("python3 -c 'import onnxruntime' (not importable)".to_string()),
     }
-    scan_site_packages(&mut searched).ok_or(DetectError::OnnxRuntimeMissing { searched })
+    scan_site_packages("onnxruntime", &mut searched, library_in_dir).ok_or(DetectError::OnnxRuntimeMissing { searched })
 }
 
 /// Load ONNX Runtime once per process and return the environment sessions are built in.

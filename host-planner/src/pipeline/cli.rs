@@ -26,18 +26,32 @@ use crate::dream::{Dream, DreamRequest, Dreamer};
 use crate::refine::{RefineRequest, Refiner};
 use crate::trajectory::{PoseMethod, TrajectoryConfig};
 
-/// Detector options shared by the subcommands.
+/// The detector's model and runtime (every subcommand that detects, `demo` included).
 #[derive(Debug, Clone, clap::Args)]
-pub struct DetectorArgs {
+pub struct ModelArgs {
     /// The YOLO ONNX model.
     #[arg(long, value_name = "FILE", default_value = SHIPPED_MODEL)]
     pub model: PathBuf,
     /// The ONNX Runtime library (file or folder); default: ORT_DYLIB_PATH, then pip's onnxruntime.
     #[arg(long, value_name = "PATH")]
     pub onnxruntime: Option<PathBuf>,
-    /// Execution provider: cpu, cuda[:N], tensorrt[:N], tensorrt-fp16[:N].
+    /// The OpenVINO C library (file or folder) for `--provider openvino`; default:
+    /// OPENVINO_LIB_PATH, then pip's openvino.
+    #[arg(long, value_name = "PATH")]
+    pub openvino: Option<PathBuf>,
+    /// Execution provider: cpu, cuda[:N], tensorrt[:N], tensorrt-fp16[:N] (ONNX Runtime), or
+    /// openvino / openvino-bf16 (the same model through Intel's OpenVINO runtime on the CPU;
+    /// `pip install openvino==2025.4.0`).
     #[arg(long, default_value = "cpu")]
     pub provider: String,
+}
+
+/// Detector options shared by `plan` and `extract`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DetectorArgs {
+    /// The model and runtime.
+    #[command(flatten)]
+    pub runtime: ModelArgs,
     /// Pad every frame to the model's full square input even when it accepts any size (the
     /// default for such a model is the smallest stride-aligned rectangle: same pixels, less work).
     #[arg(long)]
@@ -183,15 +197,9 @@ pub struct DemoArgs {
     /// plan (executed.csv, executed_vs_plan.png, report.json's "execution").
     #[arg(long)]
     pub execute: bool,
-    /// The YOLO ONNX model (e.g. one you trained with host-planner/scripts/detector).
-    #[arg(long, value_name = "FILE", default_value = SHIPPED_MODEL)]
-    pub model: PathBuf,
-    /// The ONNX Runtime library (file or folder); default: ORT_DYLIB_PATH, then pip's onnxruntime.
-    #[arg(long, value_name = "PATH")]
-    pub onnxruntime: Option<PathBuf>,
-    /// Execution provider: cpu, cuda[:N], tensorrt[:N], tensorrt-fp16[:N].
-    #[arg(long, default_value = "cpu")]
-    pub provider: String,
+    /// The detector's model and runtime.
+    #[command(flatten)]
+    pub runtime: ModelArgs,
 }
 
 struct Progress {
@@ -258,9 +266,10 @@ fn detection_source(d: &DetectorArgs) -> Result<DetectionSource, PipelineError> 
 impl DetectorArgs {
     /// The detector these options describe.
     fn config(&self) -> Result<DetectorConfig, PipelineError> {
-        let mut cfg = DetectorConfig::new(super::resolve_model(&self.model));
-        cfg.onnxruntime = self.onnxruntime.clone();
-        cfg.execution_provider = ExecutionProvider::parse(&self.provider)?;
+        let mut cfg = DetectorConfig::new(super::resolve_model(&self.runtime.model));
+        cfg.onnxruntime = self.runtime.onnxruntime.clone();
+        cfg.openvino = self.runtime.openvino.clone();
+        cfg.execution_provider = ExecutionProvider::parse(&self.runtime.provider)?;
         cfg.square_input = self.square_input;
         Ok(cfg)
     }
@@ -455,7 +464,7 @@ pub fn run_plan(a: &PlanArgs) -> anyhow::Result<ExitCode> {
         Err(e) => return Ok(fail(json_out, exit_code::BAD_INPUT, &format!("{}: {e}", a.image.display()))),
     };
     // A missing detector fails before the refiner and the dreamer spend anything.
-    let model = super::resolve_model(&a.detector.model);
+    let model = super::resolve_model(&a.detector.runtime.model);
     if a.detector.boxes.is_none() && !model.is_file() {
         return Ok(fail(json_out, exit_code::MISSING_DEPENDENCY, &crate::detect::DetectError::ModelNotFound { path: model }.to_string()));
     }
@@ -559,7 +568,7 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<ExitCode> {
         no_cache: true,
         cache_dir: None,
         out: a.out.clone(),
-        detector: DetectorArgs { model: a.model.clone(), onnxruntime: a.onnxruntime.clone(), provider: a.provider.clone(), boxes: None, square_input: false },
+        detector: DetectorArgs { runtime: a.runtime.clone(), boxes: None, square_input: false },
         extraction: ExtractionArgs { method: MethodArg::GroundFit, max_gap_frames: 8, goal_tolerance_m: 0.05, speed_m_s: None, no_video: false, json: a.json },
     };
     let code = run_plan(&plan)?;

@@ -160,7 +160,13 @@ impl PipelineError {
     pub fn exit_code(&self) -> u8 {
         match self {
             Self::Video(VideoError::FfmpegMissing { .. }) => exit_code::MISSING_DEPENDENCY,
-            Self::Detect(DetectError::ModelNotFound { .. } | DetectError::OnnxRuntimeMissing { .. } | DetectError::OnnxRuntimeLoad { .. }) => {
+            Self::Detect(
+                DetectError::ModelNotFound { .. }
+                | DetectError::OnnxRuntimeMissing { .. }
+                | DetectError::OnnxRuntimeLoad { .. }
+                | DetectError::OpenVinoMissing { .. }
+                | DetectError::OpenVinoLoad { .. },
+            ) => {
                 exit_code::MISSING_DEPENDENCY
             }
             Self::Video(_) | Self::CameraMismatch { .. } | Self::WrongRobotKind { .. } | Self::BadFile { .. } | Self::EmptyVideo { .. } => exit_code::BAD_INPUT,

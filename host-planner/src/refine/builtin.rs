@@ -383,7 +383,14 @@ struct RobotFix {
 }
 
 fn detector_unavailable(e: &DetectError) -> bool {
-    matches!(e, DetectError::ModelNotFound { .. } | DetectError::OnnxRuntimeMissing { .. } | DetectError::OnnxRuntimeLoad { .. })
+    matches!(
+        e,
+        DetectError::ModelNotFound { .. }
+            | DetectError::OnnxRuntimeMissing { .. }
+            | DetectError::OnnxRuntimeLoad { .. }
+            | DetectError::OpenVinoMissing { .. }
+            | DetectError::OpenVinoLoad { .. }
+    )
 }
 
 /// The body box's image box at a ground pose (its 8 corners projected), px.
