@@ -30,12 +30,9 @@ again, so no visible robot is unlabelled. Seeds are per image ((seed, 10 + split
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
-import time
-from multiprocessing import Pool
 
 import numpy as np
 
@@ -286,25 +283,8 @@ def main():
     with open(os.path.join(out, "data.yaml"), "w") as f:
         f.write(f"path: {out}\ntrain: images/train\nval: images/test\ntest: images/test\n")
         f.write("names:\n  0: ugv\n  1: quadruped\n")
-    for split in splits:
-        n = getattr(a, split)
-        t0 = time.time()
-        jobs = [(split, i, a.seed, out) for i in range(n)]
-        with Pool(a.workers) as pool:
-            manifest = []
-            for j, rec in enumerate(pool.imap(compose_one, jobs, chunksize=8)):
-                manifest.append(rec)
-                if (j + 1) % 100 == 0:
-                    print(f"{split}: {j + 1}/{n} images, {time.time() - t0:.0f} s", flush=True)
-        with open(os.path.join(out, f"manifest_{split}.json"), "w") as f:
-            json.dump(manifest, f)
-        counts = {}
-        for rec in manifest:
-            for b in rec["boxes"]:
-                counts[b["model"]] = counts.get(b["model"], 0) + 1
-        print(f"{split}: done, {n} images in {time.time() - t0:.0f} s, boxes per model {counts}", flush=True)
-        with open(os.path.join(out, f"{split}.done"), "w") as f:
-            f.write("ok\n")
+    D.run_splits(out, [(s, getattr(a, s)) for s in splits], compose_one, lambda split, i: (split, i, a.seed, out),
+                 a.workers)
 
 
 if __name__ == "__main__":

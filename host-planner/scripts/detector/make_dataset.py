@@ -217,13 +217,19 @@ def main():
     with open(os.path.join(out, "data.yaml"), "w") as f:
         f.write(f"path: {out}\ntrain: images/train\nval: images/val\ntest: images/test\n")
         f.write("names:\n  0: ugv\n  1: quadruped\n")
-    for split in a.splits.split(","):
-        n = getattr(a, split)
+    run_splits(out, [(s, getattr(a, s)) for s in a.splits.split(",")], render_one,
+               lambda split, i: (split, i, a.seed, out, a.broad), a.workers)
+
+
+def run_splits(out, splits, worker, job, workers):
+    """Render each `(split, n)` with `worker(job(split, i))` on a process pool; write the split's
+    manifest (`manifest_SPLIT.json`, the workers' records) and `SPLIT.done`."""
+    for split, n in splits:
         t0 = time.time()
-        jobs = [(split, i, a.seed, out, a.broad) for i in range(n)]
-        with Pool(a.workers) as pool:
+        jobs = [job(split, i) for i in range(n)]
+        with Pool(workers) as pool:
             manifest = []
-            for j, rec in enumerate(pool.imap(render_one, jobs, chunksize=8)):
+            for j, rec in enumerate(pool.imap(worker, jobs, chunksize=8)):
                 manifest.append(rec)
                 if (j + 1) % 100 == 0:
                     print(f"{split}: {j + 1}/{n} images, {time.time() - t0:.0f} s", flush=True)
