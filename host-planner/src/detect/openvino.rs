@@ -94,12 +94,13 @@ fn load(configured: Option<&Path>) -> Result<(), DetectError> {
 /// A model compiled for OpenVINO's CPU plugin, recompiled when the input size changes (once
 /// per video: every frame of a video has the same letterbox).
 pub(crate) struct OpenVinoEngine {
-    model_path: PathBuf,
-    core: Core,
+    // Field order is drop order: what was compiled goes before the model and the core.
+    compiled: Option<Compiled>,
     model: Model,
+    core: Core,
+    model_path: PathBuf,
     /// The model's input has symbolic dimensions (it is reshaped to each input size).
     dynamic: bool,
-    compiled: Option<Compiled>,
 }
 
 struct Compiled {
@@ -148,7 +149,7 @@ impl OpenVinoEngine {
         let no_weights = Tensor::new(ElementType::U8, &Shape::new(&[0]).map_err(err("make weights tensor"))?).map_err(err("make weights tensor"))?;
         let model = core.read_model_from_buffer(&bytes, Some(&no_weights)).map_err(err("read model"))?;
         let dynamic = model.is_dynamic();
-        Ok(Self { model_path: model_path.to_path_buf(), core, model, dynamic, compiled: None })
+        Ok(Self { compiled: None, model, core, model_path: model_path.to_path_buf(), dynamic })
     }
 
     fn compile(&mut self, h: usize, w: usize) -> Result<Compiled, DetectError> {
