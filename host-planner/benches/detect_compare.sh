@@ -9,6 +9,8 @@
 # and the Rust speed-up over each. Per-frame medians in ms (pre + inference + post).
 #
 #   bash host-planner/benches/detect_compare.sh [MODEL] [ITERATIONS]
+# ULTRALYTICS_OPENVINO=DIR adds ultralytics on its own OpenVINO export of the same weights (a
+# different file; it shows what the runtime alone changes).
 # Needs: onnxruntime==1.31.1 (all), openvino==2025.4.0 (the OpenVINO rows), ultralytics + opencv (Python paths; see
 # scripts/detector/requirements.txt). Never run in CI: speed is reported, not asserted.
 set -euo pipefail
@@ -30,7 +32,7 @@ for rust in ("rust-ort", "rust-openvino", "rust-openvino-bf16"):
     if rust not in rows:
         continue
     r = float(rows[rust]["total_ms"])
-    for k in ("ort-python", "ultralytics"):
+    for k in ("ort-python", "ultralytics", "ultralytics-openvino"):
         if k in rows:
             print(f"speed-up of {rust} over {k}: {float(rows[k]['total_ms']) / r:.2f}x "
                   f"(inputs: rust {rows[rust].get('input', '?')}, {k} {rows[k].get('input', '?')})")

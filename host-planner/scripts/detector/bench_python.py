@@ -127,7 +127,16 @@ def main():
           f"inference_ms={med(inf):.2f} postprocess_ms={med(post):.3f} input={x_shape[3]}x{x_shape[2]}")
     del sess
 
-    # ultralytics predict on the same ONNX file
+    # ultralytics predict on the same ONNX file (its ONNX backend is ONNX Runtime)
+    time_ultralytics("ultralytics", model, size, frames, iters)
+    # Optionally ultralytics on its own OpenVINO export of the same weights (a different file:
+    # `YOLO(best.pt).export(format="openvino", dynamic=True)`), to see what the runtime alone does.
+    ov_dir = os.environ.get("ULTRALYTICS_OPENVINO")
+    if ov_dir:
+        time_ultralytics("ultralytics-openvino", ov_dir, size, frames, iters)
+
+
+def time_ultralytics(label, model, size, frames, iters):
     from ultralytics import YOLO
 
     model_u = YOLO(model, task="detect")
@@ -145,7 +154,7 @@ def main():
             s = res[0].speed
             pre.append(s["preprocess"] / 1e3), inf.append(s["inference"] / 1e3), post.append(s["postprocess"] / 1e3)
     inputs = ",".join(f"{w}x{h}" for h, w in sorted(shapes))
-    print(f"ultralytics frames={len(frames)} runs={len(tot)} total_ms={med(tot):.2f} preprocess_ms={med(pre):.3f} "
+    print(f"{label} frames={len(frames)} runs={len(tot)} total_ms={med(tot):.2f} preprocess_ms={med(pre):.3f} "
           f"inference_ms={med(inf):.2f} postprocess_ms={med(post):.3f} input={inputs}")
 
 

@@ -6,9 +6,13 @@
 # then evaluate on the envelope set's held-out split (and the broad one), export and install.
 # Usage: nohup nice -n 19 bash run_all.sh > runs/run_all.log 2>&1 &
 # HOURS1 / HOURS2 (default 1.0 each) and HOURS3 (default 1.4) are the stages' wall-clock budgets.
-# STAGE4=1 also runs the experiment that was not shipped (see models/robot-yolo11n.md): stage 3
+# STAGE4=1 also runs an experiment that was not shipped (see models/robot-yolo11n.md): stage 3
 # fine-tuned again on that set plus 1,600 envelope images from another seed (HOURS4, default
-# 1.6), evaluated but not installed.
+# 1.6), evaluated but not installed. STAGE5=1 runs stage 4 and then fine-tunes it on both sets
+# plus 1,200 composites (robots cut from one render and pasted into another with the artefacts
+# of a composite or generated video; make_composites.py; HOURS5, default 1.0), evaluated on the
+# envelope, broad and composite held-out splits, not installed either. Score any of them where it
+# matters with `eval_tracks.py runs/train/stageN/robot-yolo11n.onnx` (needs the release binary).
 set -euo pipefail
 cd "$(dirname "$0")"
 mkdir -p runs
@@ -28,7 +32,7 @@ if [ ! -f runs/train/stage2/weights/last.pt ]; then
 fi
 python3 train.py --data runs/dataset2/data.yaml --imgsz 320 --hours "${HOURS3:-1.4}" --lr0 0.001 --close-mosaic 4 \
   --name stage3 --init runs/train/stage2/weights/last.pt --extra-test runs/dataset/data.yaml --install
-[ "${STAGE4:-0}" = 1 ] || exit 0
+[ "${STAGE4:-0}" = 1 ] || [ "${STAGE5:-0}" = 1 ] || exit 0
 if [ ! -f runs/dataset3/train.done ]; then
   python3 make_dataset.py --out runs/dataset3 --splits train --train "${TRAIN3:-1600}" --seed 20261215
 fi
@@ -42,5 +46,25 @@ names:
   0: ugv
   1: quadruped
 YAML
-python3 train.py --data runs/envelope-23.yaml --imgsz 320 --hours "${HOURS4:-1.6}" --lr0 0.001 --close-mosaic 3 \
-  --name stage4 --init runs/train/stage3/weights/last.pt --extra-test runs/dataset/data.yaml
+if [ ! -f runs/train/stage4/weights/last.pt ]; then
+  python3 train.py --data runs/envelope-23.yaml --imgsz 320 --hours "${HOURS4:-1.6}" --lr0 0.001 --close-mosaic 3 \
+    --name stage4 --init runs/train/stage3/weights/last.pt --extra-test runs/dataset/data.yaml
+fi
+[ "${STAGE5:-0}" = 1 ] || exit 0
+if [ ! -f runs/composites/test.done ]; then
+  python3 make_composites.py --out runs/composites --train "${TRAIN5:-1200}" --test 300
+fi
+# Stage 5 adds the composites' train split; val and test stay dataset2's held-out ones, and the
+# composites' own held-out split is reported beside them.
+cat > runs/envelope-23c.yaml <<YAML
+path: $PWD/runs
+train: [dataset2/images/train, dataset3/images/train, composites/images/train]
+val: dataset2/images/val
+test: dataset2/images/test
+names:
+  0: ugv
+  1: quadruped
+YAML
+python3 train.py --data runs/envelope-23c.yaml --imgsz 320 --hours "${HOURS5:-1.0}" --lr0 0.0007 --close-mosaic 2 \
+  --name stage5 --init runs/train/stage4/weights/last.pt --extra-test runs/dataset/data.yaml \
+  --extra-test runs/composites/data.yaml
