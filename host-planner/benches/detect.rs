@@ -6,7 +6,7 @@
 //! Prints one `rust-ort` line with per-stage medians in milliseconds and the input it ran (a
 //! model with dynamic sizes gets the minimal rectangle; `BENCH_SQUARE=1` pads to the full square;
 //! `BENCH_THREADS=N` sets the runtime's threads). Skips (prints SKIPPED) without ONNX Runtime or
-//! the model. With OpenVINO installed (`pip install openvino==2025.4.0`) it also prints
+//! the model. With OpenVINO installed (`pip install openvino==2026.5.0`) it also prints
 //! `rust-openvino` (FP32) and `rust-openvino-bf16` lines: the same model, the same letterbox and
 //! decoding, OpenVINO's CPU runtime instead of ONNX Runtime (`BENCH_OPENVINO=0` skips them).
 

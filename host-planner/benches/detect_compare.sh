@@ -11,7 +11,7 @@
 #   bash host-planner/benches/detect_compare.sh [MODEL] [ITERATIONS]
 # ULTRALYTICS_OPENVINO=DIR adds ultralytics on its own OpenVINO export of the same weights (a
 # different file; it shows what the runtime alone changes).
-# Needs: onnxruntime==1.31.1 (all), openvino==2025.4.0 (the OpenVINO rows), ultralytics + opencv (Python paths; see
+# Needs: onnxruntime==1.31.1 (all), openvino==2026.5.0 (the OpenVINO rows), ultralytics + opencv (Python paths; see
 # scripts/detector/requirements.txt). Never run in CI: speed is reported, not asserted.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -64,11 +64,11 @@ fn assert_same(what: &str, ort: &[Detection], ov: &[Detection], tol_px: f32, tol
 #[test]
 fn a_missing_openvino_library_says_how_to_install_it() {
     let mut cfg = openvino(fixture("yolo-raw-layout.onnx"), false);
-    cfg.openvino = Some(PathBuf::from("/nonexistent/libopenvino_c.so.2540"));
+    cfg.openvino = Some(PathBuf::from("/nonexistent/libopenvino_c.so.2650"));
     let err = Detector::new(&cfg).unwrap_err();
     assert!(matches!(err, DetectError::OpenVinoMissing { .. }), "{err:?}");
     let msg = err.to_string();
-    assert!(msg.contains("pip install openvino==2025.4.0") && msg.contains("/nonexistent/libopenvino_c.so.2540"), "{msg}");
+    assert!(msg.contains("pip install openvino==2026.5.0") && msg.contains("/nonexistent/libopenvino_c.so.2650"), "{msg}");
 }
 
 #[test]

@@ -144,7 +144,7 @@ pub enum ExecutionProvider {
         fp16: bool,
     },
     /// Not an ONNX Runtime provider: the same model through Intel's OpenVINO runtime on the CPU
-    /// (`pip install openvino==2025.4.0`; see [`openvino`]).
+    /// (`pip install openvino==2026.5.0`; see [`openvino`]).
     OpenVino {
         /// Run in BF16 where the CPU has it (AMX, AVX-512 BF16); FP32 otherwise.
         bf16: bool,

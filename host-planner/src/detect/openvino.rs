@@ -18,7 +18,7 @@
 //! 3. the `openvino` package of `python3` on `PATH`;
 //! 4. `site-packages`/`dist-packages` of the usual Python installations.
 //!
-//! The PyPI wheel `openvino==2025.4.0` ships `openvino/libs/libopenvino_c.so.2540`. The library
+//! The PyPI wheel `openvino==2026.5.0` ships `openvino/libs/libopenvino_c.so.2650`. The library
 //! is loaded once per process.
 
 use std::path::{Path, PathBuf};
@@ -29,7 +29,7 @@ use openvino::{CompiledModel, Core, DeviceType, ElementType, InferRequest, Model
 use super::DetectError;
 
 /// The pinned Python package that carries the library.
-pub const PIP_PACKAGE: &str = "openvino==2025.4.0";
+pub const PIP_PACKAGE: &str = "openvino==2026.5.0";
 
 /// The library this process loaded (the OpenVINO bindings hold it once per process).
 static LOADED: Mutex<Option<PathBuf>> = Mutex::new(None);

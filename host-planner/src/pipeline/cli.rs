@@ -41,7 +41,7 @@ pub struct ModelArgs {
     pub openvino: Option<PathBuf>,
     /// Execution provider: cpu, cuda[:N], tensorrt[:N], tensorrt-fp16[:N] (ONNX Runtime), or
     /// openvino / openvino-bf16 (the same model through Intel's OpenVINO runtime on the CPU;
-    /// `pip install openvino==2025.4.0`).
+    /// `pip install openvino==2026.5.0`).
     #[arg(long, default_value = "cpu")]
     pub provider: String,
 }
