@@ -170,23 +170,18 @@ impl Detector {
         let t1 = Instant::now();
 
         let (h, w) = (lb.input_h as usize, lb.input_w as usize);
-        let session = match &mut self.engine {
-            Engine::Ort(session) => session,
-            Engine::OpenVino(engine) => {
-                let dims = engine.run(h, w, &self.input, &mut self.output)?;
-                let t2 = Instant::now();
-                let dets = decode(&self.names, &self.config, &lb, &dims, &self.output)?;
-                self.last_times = StageTimes { preprocess: t1 - t0, inference: t2 - t1, postprocess: t2.elapsed() };
-                return Ok(dets);
+        let ort_outputs;
+        let (dims, data): (Vec<usize>, &[f32]) = match &mut self.engine {
+            Engine::Ort(session) => {
+                let tensor = TensorRef::from_array_view(([1usize, 3, h, w], self.input.as_slice())).map_err(rt_err(&self.model, "make input tensor"))?;
+                ort_outputs = session.run(ort::inputs![tensor]).map_err(rt_err(&self.model, "run"))?;
+                let (shape, data) = ort_outputs[0].try_extract_tensor::<f32>().map_err(rt_err(&self.model, "read output"))?;
+                (shape.iter().map(|d| (*d).max(0) as usize).collect(), data)
             }
+            Engine::OpenVino(engine) => (engine.run(h, w, &self.input, &mut self.output)?, &self.output),
         };
-        let tensor = TensorRef::from_array_view(([1usize, 3, h, w], self.input.as_slice())).map_err(rt_err(&self.model, "make input tensor"))?;
-        let outputs = session.run(ort::inputs![tensor]).map_err(rt_err(&self.model, "run"))?;
         let t2 = Instant::now();
-        let (out_shape, data) = outputs[0].try_extract_tensor::<f32>().map_err(rt_err(&self.model, "read output"))?;
-        let dims: Vec<usize> = out_shape.iter().map(|d| (*d).max(0) as usize).collect();
         let dets = decode(&self.names, &self.config, &lb, &dims, data)?;
-        drop(outputs);
         self.last_times = StageTimes { preprocess: t1 - t0, inference: t2 - t1, postprocess: t2.elapsed() };
         Ok(dets)
     }

@@ -43,33 +43,12 @@ fn library_in_dir(dir: &Path) -> Option<PathBuf> {
     super::runtime::newest_library([dir.to_path_buf(), dir.join("libs"), dir.join("openvino").join("libs")], is_library_name)
 }
 
-fn resolve(path: &Path) -> Option<PathBuf> {
-    super::runtime::resolve_with(path, library_in_dir)
-}
+const OPENVINO: super::runtime::LibrarySearch =
+    super::runtime::LibrarySearch { env_var: "OPENVINO_LIB_PATH", package: "openvino", package_subdir: "libs", library_in: library_in_dir };
 
 /// Find the OpenVINO C library (see the module doc for the order). Pure search: loads nothing.
 pub fn find_openvino(configured: Option<&Path>) -> Result<PathBuf, DetectError> {
-    if let Some(p) = configured {
-        // An explicit setting must be right: no silent fallback to another library.
-        return resolve(p).ok_or_else(|| DetectError::OpenVinoMissing { searched: vec![format!("config: {}", p.display())] });
-    }
-    let mut searched = Vec::new();
-    if let Some(p) = std::env::var_os("OPENVINO_LIB_PATH").map(PathBuf::from) {
-        if let Some(l) = resolve(&p) {
-            return Ok(l);
-        }
-        searched.push(format!("OPENVINO_LIB_PATH={}", p.display()));
-    }
-    match super::runtime::python_package_dir("openvino") {
-        Some(dir) => {
-            if let Some(l) = library_in_dir(&dir) {
-                return Ok(l);
-            }
-            searched.push(format!("{}/libs (python3's openvino package)", dir.display()));
-        }
-        None => searched.push("python3 -c 'import openvino' (not importable)".to_string()),
-    }
-    super::runtime::scan_site_packages("openvino", &mut searched, library_in_dir).ok_or(DetectError::OpenVinoMissing { searched })
+    OPENVINO.find(configured).map_err(|searched| DetectError::OpenVinoMissing { searched })
 }
 
 /// Whether an OpenVINO library can be found (for tests and benches that skip without one).
@@ -89,6 +68,17 @@ fn load(configured: Option<&Path>) -> Result<(), DetectError> {
     openvino_sys::library::load_from(path.clone()).map_err(|message| DetectError::OpenVinoLoad { path: path.clone(), message })?;
     *guard = Some(path);
     Ok(())
+}
+
+/// A [`DetectError::Runtime`] for `model` at an OpenVINO `stage`.
+fn runtime_error(model: &Path, stage: &str, message: impl ToString) -> DetectError {
+    DetectError::Runtime { path: model.to_path_buf(), stage: format!("OpenVINO: {stage}"), message: message.to_string() }
+}
+
+/// `map_err` for an OpenVINO call at `stage`.
+fn ov_err(model: &Path, stage: &'static str) -> impl Fn(openvino::InferenceError) -> DetectError + use<> {
+    let model = model.to_path_buf();
+    move |e| runtime_error(&model, stage, e)
 }
 
 /// A model compiled for OpenVINO's CPU plugin, recompiled when the input size changes (once
@@ -123,16 +113,8 @@ impl OpenVinoEngine {
     /// latency mode, FP32 (or BF16) inference precision, `threads` inference threads.
     pub(crate) fn new(model_path: &Path, library: Option<&Path>, bf16: bool, threads: Option<usize>) -> Result<Self, DetectError> {
         load(library)?;
-        let err = |stage: &str| {
-            let path = model_path.to_path_buf();
-            let stage = stage.to_string();
-            move |e: openvino::InferenceError| DetectError::Runtime { path: path.clone(), stage: format!("OpenVINO: {stage}"), message: e.to_string() }
-        };
-        let mut core = Core::new().map_err(|e| DetectError::Runtime {
-            path: model_path.to_path_buf(),
-            stage: "OpenVINO: create core".to_string(),
-            message: e.to_string(),
-        })?;
+        let err = |stage| ov_err(model_path, stage);
+        let mut core = Core::new().map_err(|e| runtime_error(model_path, "create core", e))?;
         let cpu = DeviceType::CPU;
         core.set_property(&cpu, &RwPropertyKey::HintPerformanceMode, "LATENCY").map_err(err("set PERFORMANCE_HINT"))?;
         core.set_property(&cpu, &RwPropertyKey::HintInferencePrecision, if bf16 { "bf16" } else { "f32" })
@@ -140,11 +122,7 @@ impl OpenVinoEngine {
         if let Some(n) = threads {
             core.set_property(&cpu, &RwPropertyKey::InferenceNumThreads, &n.to_string()).map_err(err("set INFERENCE_NUM_THREADS"))?;
         }
-        let bytes = std::fs::read(model_path).map_err(|e| DetectError::Runtime {
-            path: model_path.to_path_buf(),
-            stage: "OpenVINO: read model".to_string(),
-            message: e.to_string(),
-        })?;
+        let bytes = std::fs::read(model_path).map_err(|e| runtime_error(model_path, "read model", e))?;
         // An ONNX file carries its weights: the weights tensor is empty.
         let no_weights = Tensor::new(ElementType::U8, &Shape::new(&[0]).map_err(err("make weights tensor"))?).map_err(err("make weights tensor"))?;
         let model = core.read_model_from_buffer(&bytes, Some(&no_weights)).map_err(err("read model"))?;
@@ -153,11 +131,7 @@ impl OpenVinoEngine {
     }
 
     fn compile(&mut self, h: usize, w: usize) -> Result<Compiled, DetectError> {
-        let path = self.model_path.clone();
-        let err = move |stage: &'static str| {
-            let path = path.clone();
-            move |e: openvino::InferenceError| DetectError::Runtime { path: path.clone(), stage: format!("OpenVINO: {stage}"), message: e.to_string() }
-        };
+        let err = |stage| ov_err(&self.model_path, stage);
         let dims = [1i64, 3, h as i64, w as i64];
         if self.dynamic {
             let shape = PartialShape::new_static(4, &dims).map_err(err("make input shape"))?;
@@ -171,24 +145,16 @@ impl OpenVinoEngine {
 
     /// Run one `(1, 3, h, w)` input; the first output goes into `out` (its shape is returned).
     pub(crate) fn run(&mut self, h: usize, w: usize, input: &[f32], out: &mut Vec<f32>) -> Result<Vec<usize>, DetectError> {
-        let path = self.model_path.clone();
-        let err = move |stage: &'static str| {
-            let path = path.clone();
-            move |e: openvino::InferenceError| DetectError::Runtime { path: path.clone(), stage: format!("OpenVINO: {stage}"), message: e.to_string() }
-        };
         let compiled = match self.compiled.take() {
             Some(c) if c.h == h && c.w == w => c,
             _ => self.compile(h, w)?,
         };
+        let err = |stage| ov_err(&self.model_path, stage);
         let c = self.compiled.insert(compiled);
         let raw = c.input.get_raw_data_mut().map_err(err("write input"))?;
         let bytes: &[u8] = bytemuck::cast_slice(input);
         if raw.len() != bytes.len() {
-            return Err(DetectError::Runtime {
-                path: self.model_path.clone(),
-                stage: "OpenVINO: write input".to_string(),
-                message: format!("input tensor holds {} bytes, the letterbox made {}", raw.len(), bytes.len()),
-            });
+            return Err(runtime_error(&self.model_path, "write input", format!("input tensor holds {} bytes, the letterbox made {}", raw.len(), bytes.len())));
         }
         raw.copy_from_slice(bytes);
         c.request.set_input_tensor(&c.input).map_err(err("set input"))?;
@@ -196,11 +162,7 @@ impl OpenVinoEngine {
         let output = c.request.get_output_tensor_by_index(0).map_err(err("read output"))?;
         let dims: Vec<usize> = output.get_shape().map_err(err("read output shape"))?.get_dimensions().iter().map(|d| (*d).max(0) as usize).collect();
         if output.get_element_type().map_err(err("read output type"))? != ElementType::F32 {
-            return Err(DetectError::Runtime {
-                path: self.model_path.clone(),
-                stage: "OpenVINO: read output".to_string(),
-                message: "the first output is not float32".to_string(),
-            });
+            return Err(runtime_error(&self.model_path, "read output", "the first output is not float32"));
         }
         out.clear();
         out.extend(output.get_raw_data().map_err(err("read output"))?.chunks_exact(4).map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]])));

@@ -62,13 +62,8 @@ fn version_key(p: &Path) -> Vec<u32> {
     name.split(|c: char| !c.is_ascii_digit()).filter_map(|s| s.parse().ok()).collect()
 }
 
-/// A configured or environment path: a library file, or a folder with one.
-fn resolve(path: &Path) -> Option<PathBuf> {
-    resolve_with(path, library_in_dir)
-}
-
 /// `path` itself if it is a file, else what `library_in` finds in the folder.
-pub(crate) fn resolve_with(path: &Path, library_in: fn(&Path) -> Option<PathBuf>) -> Option<PathBuf> {
+fn resolve(path: &Path, library_in: fn(&Path) -> Option<PathBuf>) -> Option<PathBuf> {
     if path.is_file() {
         Some(path.to_path_buf())
     } else if path.is_dir() {
@@ -79,7 +74,7 @@ pub(crate) fn resolve_with(path: &Path, library_in: fn(&Path) -> Option<PathBuf>
 }
 
 /// The folder of the Python package `package` as `python3` on `PATH` imports it.
-pub(crate) fn python_package_dir(package: &str) -> Option<PathBuf> {
+fn python_package_dir(package: &str) -> Option<PathBuf> {
     let out = Command::new("python3")
         .args(["-c", &format!("import {package}, os; print(os.path.dirname({package}.__file__))")])
         .stdin(Stdio::null())
@@ -110,7 +105,7 @@ fn python_roots() -> Vec<PathBuf> {
 
 /// The first `site-packages`/`dist-packages` folder of [`python_roots`] whose `package` folder
 /// holds a library that `library_in` finds.
-pub(crate) fn scan_site_packages(package: &str, searched: &mut Vec<String>, library_in: fn(&Path) -> Option<PathBuf>) -> Option<PathBuf> {
+fn scan_site_packages(package: &str, searched: &mut Vec<String>, library_in: fn(&Path) -> Option<PathBuf>) -> Option<PathBuf> {
     for root in python_roots() {
         let Ok(entries) = std::fs::read_dir(&root) else { continue };
         let mut pythons: Vec<PathBuf> = entries
@@ -132,31 +127,53 @@ pub(crate) fn scan_site_packages(package: &str, searched: &mut Vec<String>, libr
     None
 }
 
-/// Find the ONNX Runtime library (see the module doc for the order). Pure search: loads nothing.
-pub fn find_onnxruntime(configured: Option<&Path>) -> Result<PathBuf, DetectError> {
-    let mut searched = Vec::new();
-    if let Some(p) = configured {
-        // An explicit setting must be right: no silent fallback to another library.
-        return resolve(p).ok_or_else(|| DetectError::OnnxRuntimeMissing {
-            searched: vec![format!("config: {}", p.display())],
-        });
-    }
-    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").map(PathBuf::from) {
-        if let Some(l) = resolve(&p) {
-            return Ok(l);
+/// How one runtime's shared library is found: every runtime is searched in the same order
+/// (the module doc's), with its own variable, Python package and folder layout.
+pub(crate) struct LibrarySearch {
+    /// The environment variable naming the library or its folder.
+    pub env_var: &'static str,
+    /// The Python package that ships it.
+    pub package: &'static str,
+    /// The package's folder that holds it (for the list of places searched).
+    pub package_subdir: &'static str,
+    /// The library inside a folder (or its usual subfolders), if any.
+    pub library_in: fn(&Path) -> Option<PathBuf>,
+}
+
+impl LibrarySearch {
+    /// The library: the configured path (which must be right: no silent fallback), else the
+    /// environment variable, else `python3`'s package, else the usual `site-packages`. `Err` lists
+    /// the places searched. Pure search: loads nothing.
+    pub(crate) fn find(&self, configured: Option<&Path>) -> Result<PathBuf, Vec<String>> {
+        if let Some(p) = configured {
+            return resolve(p, self.library_in).ok_or_else(|| vec![format!("config: {}", p.display())]);
         }
-        searched.push(format!("ORT_DYLIB_PATH={}", p.display()));
-    }
-    match python_package_dir("onnxruntime") {
-        Some(dir) => {
-            if let Some(l) = library_in_dir(&dir) {
+        let mut searched = Vec::new();
+        if let Some(p) = std::env::var_os(self.env_var).map(PathBuf::from) {
+            if let Some(l) = resolve(&p, self.library_in) {
                 return Ok(l);
             }
-            searched.push(format!("{}/capi (python3's onnxruntime package)", dir.display()));
+            searched.push(format!("{}={}", self.env_var, p.display()));
         }
-        None => searched.push("python3 -c 'import onnxruntime' (not importable)".to_string()),
+        match python_package_dir(self.package) {
+            Some(dir) => {
+                if let Some(l) = (self.library_in)(&dir) {
+                    return Ok(l);
+                }
+                searched.push(format!("{}/{} (python3's {} package)", dir.display(), self.package_subdir, self.package));
+            }
+            None => searched.push(format!("python3 -c 'import {}' (not importable)", self.package)),
+        }
+        scan_site_packages(self.package, &mut searched, self.library_in).ok_or(searched)
     }
-    scan_site_packages("onnxruntime", &mut searched, library_in_dir).ok_or(DetectError::OnnxRuntimeMissing { searched })
+}
+
+const ONNXRUNTIME: LibrarySearch =
+    LibrarySearch { env_var: "ORT_DYLIB_PATH", package: "onnxruntime", package_subdir: "capi", library_in: library_in_dir };
+
+/// Find the ONNX Runtime library (see the module doc for the order). Pure search: loads nothing.
+pub fn find_onnxruntime(configured: Option<&Path>) -> Result<PathBuf, DetectError> {
+    ONNXRUNTIME.find(configured).map_err(|searched| DetectError::OnnxRuntimeMissing { searched })
 }
 
 /// Load ONNX Runtime once per process and return the environment sessions are built in.
