@@ -36,16 +36,21 @@ python3 train.py --data runs/dataset2/data.yaml --imgsz 320 --hours "${HOURS3:-1
 if [ ! -f runs/dataset3/train.done ]; then
   python3 make_dataset.py --out runs/dataset3 --splits train --train "${TRAIN3:-1600}" --seed 20261215
 fi
-# Stage 4 trains on both envelope sets' train splits; val and test stay dataset2's held-out ones.
-cat > runs/envelope-23.yaml <<YAML
+# A data file training on TRAIN (folders under runs/); val and test are always dataset2's
+# held-out splits, so every stage is scored on the same images.
+envelope_yaml() {  # FILE TRAIN
+  cat > "$1" <<YAML
 path: $PWD/runs
-train: [dataset2/images/train, dataset3/images/train]
+train: [$2]
 val: dataset2/images/val
 test: dataset2/images/test
 names:
   0: ugv
   1: quadruped
 YAML
+}
+# Stage 4 trains on both envelope sets' train splits.
+envelope_yaml runs/envelope-23.yaml "dataset2/images/train, dataset3/images/train"
 if [ ! -f runs/train/stage4/weights/last.pt ]; then
   python3 train.py --data runs/envelope-23.yaml --imgsz 320 --hours "${HOURS4:-1.6}" --lr0 0.001 --close-mosaic 3 \
     --name stage4 --init runs/train/stage3/weights/last.pt --extra-test runs/dataset/data.yaml
@@ -54,17 +59,8 @@ fi
 if [ ! -f runs/composites/test.done ]; then
   python3 make_composites.py --out runs/composites --train "${TRAIN5:-1200}" --test 300
 fi
-# Stage 5 adds the composites' train split; val and test stay dataset2's held-out ones, and the
-# composites' own held-out split is reported beside them.
-cat > runs/envelope-23c.yaml <<YAML
-path: $PWD/runs
-train: [dataset2/images/train, dataset3/images/train, composites/images/train]
-val: dataset2/images/val
-test: dataset2/images/test
-names:
-  0: ugv
-  1: quadruped
-YAML
+# Stage 5 adds the composites' train split; their own held-out split is reported beside.
+envelope_yaml runs/envelope-23c.yaml "dataset2/images/train, dataset3/images/train, composites/images/train"
 python3 train.py --data runs/envelope-23c.yaml --imgsz 320 --hours "${HOURS5:-1.0}" --lr0 0.0007 --close-mosaic 2 \
   --name stage5 --init runs/train/stage4/weights/last.pt --extra-test runs/dataset/data.yaml \
   --extra-test runs/composites/data.yaml
