@@ -2,17 +2,19 @@
 //! (`host-planner/assets/eval/`, made by `host-planner/benches/pipeline/render_eval.py`: pybullet
 //! renders of a Husky-type UGV and an A1 quadruped, static and moving camera, 93 frames,
 //! 1280×704, 16 fps, H.264). Prints a table of both pose methods side by side — the paper's
-//! IPPE on the box corners and the ground-constrained fit — and asserts the issue's bounds for
-//! the ground fit: ATE RMSE ≤ 0.05 m with a static camera, ≤ 0.08 m with a moving one, final
-//! position error ≤ 0.05 m, for both robot kinds. The A1's robot file gives its feet's contact
-//! rectangle (`body.footprint_*`, measured on the model, not fitted to these videos): without
-//! it the box model's bottom sits ~30 px below the feet and the fit placed the A1 ~10 cm too far
-//! (ATE 0.080 m static, 0.098 m orbit).
+//! IPPE on the box corners and the ground-constrained fit — and asserts bounds for the ground
+//! fit, for both robot kinds:
+//! - with the renderer's boxes (its segmentation, `boxes.csv`: everything after detection),
+//!   ATE RMSE ≤ 0.02 m and final position error ≤ 0.03 m. The robot files give the robots'
+//!   convex outlines (`body.outline_m`, from the models' meshes by
+//!   `scripts/examples/robot_outline.py`, not fitted to these videos); with the body box alone
+//!   the same fit gave ATE 0.013–0.030 m, and before the A1's feet rectangle it placed the A1
+//!   ~10 cm too far;
+//! - with the shipped detector (when it and ONNX Runtime are present), the issue's bounds:
+//!   ATE ≤ 0.05 m with a static camera, ≤ 0.08 m with a moving one, final ≤ 0.05 m.
 //!
-//! The boxes come from the renderer's segmentation (`boxes.csv`), so these numbers measure
-//! everything after detection; when the shipped detector model and ONNX Runtime are present,
-//! the detector's rows are printed too. Needs ffmpeg to decode: without it the test prints
-//! "SKIPPED: ..." and passes, unless the environment variable CI is set.
+//! Needs ffmpeg to decode: without it the test prints "SKIPPED: ..." and passes, unless the
+//! environment variable CI is set.
 //!
 //! The camera centre recovered by [`host_planner::camera_motion`] must stay within 2 cm of the
 //! renderer's in every frame.
@@ -99,15 +101,10 @@ fn rendered_videos_meet_the_accuracy_bounds() {
         println!("SKIPPED: detector rows ({} or ONNX Runtime missing); rows below use the renderer's boxes", model.display());
     }
     println!("{:<11} {:<7} {:<10} {:<11} {:>9} {:>9} {:>9} {:>11}", "video", "camera", "boxes", "method", "ATE RMSE", "final", "max", "camera err");
-    // (case, moving camera, ATE bound, final-position bound), metres.
-    let cases = [
-        ("ugv-static", false, 0.05, 0.05),
-        ("ugv-dolly", true, 0.08, 0.05),
-        ("a1-static", false, 0.05, 0.05),
-        ("a1-orbit", true, 0.08, 0.05),
-    ];
+    // (case, moving camera); bounds in metres.
+    let cases = [("ugv-static", false), ("ugv-dolly", true), ("a1-static", false), ("a1-orbit", true)];
     let mut failures = Vec::new();
-    for (name, moving, ate_bound, final_bound) in cases {
+    for (name, moving) in cases {
         let case = eval_dir().join(name);
         assert!(case.join("video.mp4").is_file(), "{} missing (render it with benches/pipeline/render_eval.py)", case.display());
         let mut sources = vec![("renderer", DetectionSource::BoxesFile(case.join("boxes.csv")))];
@@ -126,17 +123,19 @@ fn rendered_videos_meet_the_accuracy_bounds() {
                     None => println!("{name:<11} {cam:<7} {src_name:<10} {method:<11} {:>9}", "failed"),
                 }
             }
-            if src_name == "renderer" {
-                if gf.ate_rmse_m.is_nan() || gf.ate_rmse_m > ate_bound || gf.final_position_error_m > final_bound {
-                    failures.push(format!("{name}: ground fit ATE {:.3} m (bound {ate_bound}), final {:.3} m (bound {final_bound})", gf.ate_rmse_m, gf.final_position_error_m));
-                }
-                if cam_err.is_nan() || cam_err > 0.02 {
-                    failures.push(format!("{name}: camera centre off by up to {cam_err:.3} m (bound 0.02 m)"));
-                }
-                let issue = if moving { 0.08 } else { 0.05 };
-                if gf.ate_rmse_m > issue || gf.final_position_error_m > 0.05 {
-                    println!("{:<11} ^ above the issue's bound (ATE {issue} m, final 0.05 m)", "");
-                }
+            let (ate_bound, final_bound) = match src_name {
+                "renderer" => (0.02, 0.03),
+                _ if moving => (0.08, 0.05),
+                _ => (0.05, 0.05),
+            };
+            if gf.ate_rmse_m.is_nan() || gf.ate_rmse_m > ate_bound || gf.final_position_error_m > final_bound {
+                failures.push(format!(
+                    "{name} ({src_name} boxes): ground fit ATE {:.3} m (bound {ate_bound}), final {:.3} m (bound {final_bound})",
+                    gf.ate_rmse_m, gf.final_position_error_m
+                ));
+            }
+            if cam_err.is_nan() || cam_err > 0.02 {
+                failures.push(format!("{name}: camera centre off by up to {cam_err:.3} m (bound 0.02 m)"));
             }
         }
     }

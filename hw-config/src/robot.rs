@@ -14,6 +14,11 @@
 //! # footprint_width_m = 0.26        #   robot's feet), its centre footprint_offset_x_m ahead
 //! # footprint_offset_x_m = 0.0      #   of the box's; the visible shape is then the hull of
 //! #                                 #   the box's top face and this rectangle
+//! # outline_m = [[0.30, 0.20, 0.0], ...] # optional: the robot's convex outline, points in the
+//! #                                 #   robot frame (x forward, y left, z up from the ground,
+//! #                                 #   origin under the box's centre), 4..=256 of them within
+//! #                                 #   the body box (+20 % + 2 cm); when given, the pose fit and the built-in
+//! #                                 #   dreamer project these instead of the box (and footprint)
 //!
 //! [kinematics]                     # diff_drive only
 //! wheel_radius_m = 0.085
@@ -73,7 +78,7 @@ use serde::Deserialize;
 use shared_types::names::RobotName;
 
 use crate::error::ConfigError;
-use crate::validate::Validator;
+use crate::validate::{fmt_f, Validator};
 
 /// What kind of platform the robot is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -96,7 +101,7 @@ impl RobotKind {
 }
 
 /// The robot's bounding body box.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Body {
     /// Length along the robot's x (forward), m.
@@ -121,7 +126,20 @@ pub struct Body {
     /// How far the footprint's centre lies ahead (+x) of the body box's centre, m (default 0).
     #[serde(default)]
     pub footprint_offset_x_m: Option<f64>,
+    /// The robot's convex outline: points `[x, y, z]` in the robot frame (m; x forward, y left,
+    /// z up from the ground, origin on the ground under the body box's centre) whose convex hull
+    /// is the robot as a camera sees it — e.g. the hull vertices of its meshes
+    /// (`host-planner/scripts/examples/robot_outline.py` makes them from a URDF). Optional; when
+    /// given, the pose fit and the built-in dreamer take the robot's image box as the box of
+    /// these points' projections instead of the body box's (and footprint's) corners. A box's
+    /// corners are not a wheeled body's outline: at oblique headings the box of a cuboid's
+    /// projection is several pixels wider than a rounded robot's, and the fit pays for it.
+    #[serde(default)]
+    pub outline_m: Option<Vec<[f64; 3]>>,
 }
+
+/// Outline points a robot file may give (each costs a projection per fit iteration).
+pub const OUTLINE_POINTS: std::ops::RangeInclusive<usize> = 4..=256;
 
 impl Body {
     /// The ground footprint `(length_m, width_m, offset_x_m)` when the file gives one.
@@ -497,6 +515,9 @@ impl RobotConfig {
         } else if b.footprint_offset_x_m.is_some() {
             v.fail("body.footprint_offset_x_m", "only together with body.footprint_length_m or footprint_width_m", "an offset alone");
         }
+        if let Some(outline) = &b.outline_m {
+            validate_outline(&mut v, b, outline);
+        }
 
         let l = &raw.limits;
         v.above_at_most("limits.max_linear_m_s", l.max_linear_m_s, 0.0, 10.0);
@@ -616,6 +637,60 @@ impl RobotConfig {
     }
 }
 
+/// How far outline points may stand outside the body box: this many metres plus
+/// [`OUTLINE_TOLERANCE_FRACTION`] of the box's size along that axis. The box is a hand-measured
+/// or collision-shape envelope and a mesh's nose or antenna may pass it by a few centimetres
+/// (the pybullet A1's trunk mesh reaches 5 cm ahead of its collision box); the check is there
+/// to catch millimetres typed as metres or a point from another robot.
+const OUTLINE_TOLERANCE_M: f64 = 0.02;
+/// See [`OUTLINE_TOLERANCE_M`].
+const OUTLINE_TOLERANCE_FRACTION: f64 = 0.2;
+
+/// The outline has 4..=256 finite points inside the (tolerantly grown) body box that span a
+/// volume; the first few offending points are reported.
+fn validate_outline(v: &mut Validator, b: &Body, outline: &[[f64; 3]]) {
+    if !OUTLINE_POINTS.contains(&outline.len()) {
+        v.fail("body.outline_m", format!("{}..={} points [x, y, z]", OUTLINE_POINTS.start(), OUTLINE_POINTS.end()), format!("{} points", outline.len()));
+        return;
+    }
+    let grow = |d: f64| OUTLINE_TOLERANCE_M + OUTLINE_TOLERANCE_FRACTION * d.max(0.0);
+    let (hl, hw, top) = (b.length_m / 2.0 + grow(b.length_m), b.width_m / 2.0 + grow(b.width_m), b.base_height_m + b.height_m + grow(b.height_m));
+    let bottom = -OUTLINE_TOLERANCE_M;
+    let mut bad = 0;
+    for (i, p) in outline.iter().enumerate() {
+        let inside = p.iter().all(|c| c.is_finite()) && p[0].abs() <= hl && p[1].abs() <= hw && (bottom..=top).contains(&p[2]);
+        if !inside {
+            bad += 1;
+            if bad <= 3 {
+                v.fail(
+                    format!("body.outline_m[{i}]"),
+                    format!(
+                        "a finite point within the body box grown by 20 % + 2 cm (|x| <= {hl:.3}, |y| <= {hw:.3}, {bottom:.3} <= z <= {top:.3}; m, robot frame)"
+                    ),
+                    format!("[{}, {}, {}]", fmt_f(p[0]), fmt_f(p[1]), fmt_f(p[2])),
+                );
+            }
+        }
+    }
+    if bad > 3 {
+        v.fail("body.outline_m", "every point within the grown body box", format!("{bad} points outside it (the first 3 named above)"));
+    }
+    if bad == 0 {
+        let span = |k: usize| {
+            let (lo, hi) = outline.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[k]), hi.max(p[k])));
+            hi - lo
+        };
+        let spans = [span(0), span(1), span(2)];
+        if spans.iter().any(|&s| s < 0.01) {
+            v.fail(
+                "body.outline_m",
+                "points spanning at least 1 cm along each of x, y and z",
+                format!("spans {} x {} x {} m", fmt_f(spans[0]), fmt_f(spans[1]), fmt_f(spans[2])),
+            );
+        }
+    }
+}
+
 fn parse_driver(d: &RawDriver, kind: RobotKind, v: &mut Validator) -> Option<DriverProtocol> {
     let Some(&(proto, drives)) = PROTOCOLS.iter().find(|(p, _)| *p == d.protocol) else {
         let names: Vec<String> = PROTOCOLS.iter().map(|(p, _)| format!("{p:?}")).collect();
@@ -670,7 +745,7 @@ fn parse_driver(d: &RawDriver, kind: RobotKind, v: &mut Validator) -> Option<Dri
     let sign = |field: &str, s: Option<f64>, v: &mut Validator| -> f64 {
         let s = s.unwrap_or(1.0);
         if s != 1.0 && s != -1.0 {
-            v.fail(format!("driver.{field}"), "1 or -1", crate::validate::fmt_f(s));
+            v.fail(format!("driver.{field}"), "1 or -1", fmt_f(s));
         }
         s
     };

@@ -79,6 +79,34 @@ fn kind_specific_sections() {
 }
 
 #[test]
+fn body_outline_is_parsed_and_checked_against_the_body_box() {
+    // ugv-odrive's body box: 0.60 x 0.45 x 0.30 m, bottom 0.05 m up.
+    let with = |outline: &str| profiles::ROBOT_UGV_ODRIVE.replace("base_height_m = 0.05\n", &format!("base_height_m = 0.05\noutline_m = {outline}\n"));
+    let good = "[[0.3, 0.2, 0.05], [0.3, -0.2, 0.05], [-0.3, -0.2, 0.05], [-0.3, 0.2, 0.35], [0.1, 0.0, 0.35]]";
+    let r = RobotConfig::from_toml_str(&with(good), "robots/ugv.toml").unwrap();
+    let o = r.body.outline_m.as_deref().unwrap();
+    assert_eq!(o.len(), 5);
+    assert_eq!(o[3], [-0.3, 0.2, 0.35]);
+    assert!(RobotConfig::from_toml_str(profiles::ROBOT_UGV_ODRIVE, "robots/ugv.toml").unwrap().body.outline_m.is_none());
+
+    let few = robot_err(&with("[[0.3, 0.2, 0.0], [0.3, -0.2, 0.0], [-0.3, 0.0, 0.3]]")).to_string();
+    assert!(few.contains("robots/ugv.toml: body.outline_m must be 4..=256 points [x, y, z], got 3 points"), "{few}");
+    // Millimetres typed as metres, a point under the ground: named by index, with the bounds.
+    let mm = robot_err(&with("[[300.0, 0.2, 0.05], [0.3, -0.2, 0.05], [-0.3, -0.2, -0.1], [-0.3, 0.2, 0.35]]")).to_string();
+    assert!(mm.contains("body.outline_m[0] must be a finite point within the body box grown by 20 % + 2 cm (|x| <= 0.440, |y| <= 0.335, -0.020 <= z <= 0.430; m, robot frame), got [300, 0.2, 0.05]"), "{mm}");
+    assert!(mm.contains("got [300, 0.2, 0.05]"), "{mm}");
+    assert!(mm.contains("body.outline_m[2] must be") && mm.contains("got [-0.3, -0.2, -0.1]"), "{mm}");
+    assert!(!mm.contains("body.outline_m[1]"), "{mm}");
+    let nan = robot_err(&with("[[nan, 0.2, 0.05], [0.3, -0.2, 0.05], [-0.3, -0.2, 0.05], [-0.3, 0.2, 0.35]]")).to_string();
+    assert!(nan.contains("body.outline_m[0] must be a finite point") && nan.contains("got [nan, 0.2, 0.05]"), "{nan}");
+    // Points on one plane are not a shape.
+    let flat = robot_err(&with("[[0.3, 0.2, 0.1], [0.3, -0.2, 0.1], [-0.3, -0.2, 0.1], [-0.3, 0.2, 0.1]]")).to_string();
+    assert!(flat.contains("body.outline_m must be points spanning at least 1 cm along each of x, y and z, got spans 0.6 x 0.4 x 0 m"), "{flat}");
+    let short = robot_err(&with("[[0.3, 0.2], [0.3, -0.2, 0.1]]")).to_string();
+    assert!(short.starts_with("robots/ugv.toml:12:") && short.contains("expected an array of length 3"), "{short}");
+}
+
+#[test]
 fn shipped_profiles_parse_to_the_expected_platforms() {
     let ugv = RobotConfig::from_toml_str(profiles::ROBOT_UGV_ODRIVE, "robots/ugv-odrive.toml").unwrap();
     assert_eq!(ugv.kind, RobotKind::DiffDrive);

@@ -9,7 +9,8 @@ Each scene folder gets:
 * ``camera.toml`` -- a valid hw-config camera file describing that render exactly (intrinsics,
   mount; no distortion);
 * ``robot.toml``  -- a valid hw-config robot file whose body box is the rendered robot's measured
-  axis-aligned box (the shipped ``ugv-odrive`` / ``go1`` profiles with the body replaced);
+  axis-aligned box and whose ``outline_m`` is its meshes' convex outline (``robot_outline.py``;
+  the shipped ``ugv-odrive`` / ``go1`` profiles with the body replaced);
 * ``scene.json``  -- the rendered truth (robot pose and box, every object's colour, shape, size,
   ground position and image box). For tests and scoring only: the built-in refiner never reads it;
 * ``commands.txt`` and ``README.md`` are written by hand, not by this script.
@@ -38,6 +39,7 @@ import cv2  # noqa: E402
 import pybullet as p  # noqa: E402
 
 import render as R  # noqa: E402
+import robot_outline as O  # noqa: E402
 
 SEED = 20261214
 CAMERA = dict(width=1280, height=704, fx=1005.0, fy=1005.0, cx=640.0, cy=352.0, height_m=1.6, pitch_deg=35.0,
@@ -255,6 +257,7 @@ def render_one(name: str, spec: dict, out_dir: str, index: int) -> None:
     with open(os.path.join(folder, "robot.toml"), "w") as f:
         f.write(robot_toml(profile, robot_name, dims, f"{model} as rendered in examples/{name} ({profile} profile)",
                            measure_footprint(model, length_m)))
+    O.write(os.path.join(folder, "robot.toml"), O.toml_line(O.outline(model, length_m, O.DEFAULT_POINTS)[0]), model)
     print(f"{name}: {os.path.getsize(os.path.join(folder, 'scene.png')) / 1e3:.0f} kB, robot box {robot_bbox}")
 
 

@@ -17,6 +17,8 @@
 //! [`ippe_bbox_position`] is the paper's estimator for comparison: IPPE on the four box corners
 //! taken as a camera-facing rectangle of the robot's size.
 
+use std::sync::Arc;
+
 use nalgebra::{Isometry3, Matrix2, Matrix3, Point2, Point3, SVector, Vector3};
 
 use super::camera::Camera;
@@ -98,8 +100,18 @@ pub struct Footprint {
     pub offset_x_m: f64,
 }
 
-/// The robot's visible shape, metres: its body box, or — with a [`Footprint`] — the hull of the
-/// box's top face and the footprint on the ground.
+/// The robot's visible shape, metres: its convex outline when the robot file gives one, else its
+/// body box, or — with a [`Footprint`] — the hull of the box's top face and the footprint on the
+/// ground.
+///
+/// Why an outline: a detector's box is the image box of what the robot looks like, and for a
+/// rigid robot that is the image box of its convex hull's vertices. A cuboid's corners are not
+/// that hull: a Husky's rounded bumpers and wheels leave its envelope's corners empty, so at
+/// oblique headings the box of the cuboid's projected corners is 10–20 px wider and taller than
+/// the robot's at 2–4 m (measured against rendered masks by `scripts/examples/robot_outline.py
+/// --check`; the outline's edges are within 0.6 px on average), and a fit to the cuboid slides the
+/// pose to make up for it — by a different amount for every detector, since each draws its box a
+/// little differently.
 ///
 /// Why the footprint: a box model puts the bottom edge of the robot's image box at the box's
 /// near-bottom corner. A quadruped's feet stand well inside its envelope (the A1's contact
@@ -108,7 +120,7 @@ pub struct Footprint {
 /// hull of the top face and the contact rectangle has its bottom at the feet and its top at the
 /// body's top, which is what a detector's box spans. The footprint comes from the robot file
 /// (the robot's geometry), not from the videos it is judged on.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct BodyBox {
     /// Along robot x, m.
     pub length_m: f64,
@@ -120,6 +132,10 @@ pub struct BodyBox {
     pub base_height_m: f64,
     /// The ground contacts' rectangle (`None`: the box's bottom face is the lower outline).
     pub footprint: Option<Footprint>,
+    /// The convex outline's points in the robot frame (x forward, y left, z up from the ground,
+    /// origin under the box's centre); when given, it is the shape and the box and footprint
+    /// only size the search.
+    pub outline: Option<Arc<[Point3<f64>]>>,
 }
 
 impl From<&hw_config::robot::Body> for BodyBox {
@@ -130,20 +146,38 @@ impl From<&hw_config::robot::Body> for BodyBox {
             height_m: b.height_m,
             base_height_m: b.base_height_m,
             footprint: b.footprint().map(|(length_m, width_m, offset_x_m)| Footprint { length_m, width_m, offset_x_m }),
+            outline: b.outline_m.as_ref().map(|o| o.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect()),
+        }
+    }
+}
+
+/// The shape's points in the robot frame: the eight vertices of the box (or box-and-footprint
+/// hull), or the outline.
+enum ShapePoints<'a> {
+    Vertices([Point3<f64>; 8]),
+    Outline(&'a [Point3<f64>]),
+}
+
+impl ShapePoints<'_> {
+    fn as_slice(&self) -> &[Point3<f64>] {
+        match self {
+            Self::Vertices(v) => v,
+            Self::Outline(o) => o,
         }
     }
 }
 
 impl BodyBox {
-    /// A plain box (no footprint).
+    /// A plain box (no footprint, no outline).
     pub fn cuboid(length_m: f64, width_m: f64, height_m: f64, base_height_m: f64) -> Self {
-        Self { length_m, width_m, height_m, base_height_m, footprint: None }
+        Self { length_m, width_m, height_m, base_height_m, footprint: None, outline: None }
     }
 
-    /// The eight vertices of the visible shape in the plan frame for a robot at `pose`: the
-    /// lower outline (the footprint on the ground, else the box's bottom face), then the top face.
-    pub fn corners_plan(&self, pose: &GroundPose) -> [Point3<f64>; 8] {
-        let (s, c) = pose.yaw_rad.sin_cos();
+    /// The shape's points in the robot frame.
+    fn shape_points(&self) -> ShapePoints<'_> {
+        if let Some(o) = &self.outline {
+            return ShapePoints::Outline(o);
+        }
         let top = (self.length_m / 2.0, self.width_m / 2.0, 0.0, self.base_height_m + self.height_m);
         let bottom = match self.footprint {
             Some(f) => (f.length_m / 2.0, f.width_m / 2.0, f.offset_x_m, 0.0),
@@ -153,18 +187,27 @@ impl BodyBox {
         let mut i = 0;
         for (hl, hw, off, z) in [bottom, top] {
             for (px, py) in [(hl + off, hw), (hl + off, -hw), (-hl + off, -hw), (-hl + off, hw)] {
-                out[i] = Point3::new(pose.x_m + c * px - s * py, pose.y_m + s * px + c * py, z);
+                out[i] = Point3::new(px, py, z);
                 i += 1;
             }
         }
-        out
+        ShapePoints::Vertices(out)
     }
 
-    /// The image bounding box of the body at `pose` (`None` if a corner is behind the camera).
+    /// The visible shape's points in the plan frame for a robot at `pose`: the outline's, or
+    /// the eight vertices — the lower outline (the footprint on the ground, else the box's
+    /// bottom face), then the top face.
+    pub fn vertices_plan(&self, pose: &GroundPose) -> Vec<Point3<f64>> {
+        let (s, c) = pose.yaw_rad.sin_cos();
+        self.shape_points().as_slice().iter().map(|q| pose.plan_from_robot(s, c, q)).collect()
+    }
+
+    /// The image bounding box of the body at `pose` (`None` if a point is behind the camera).
     pub fn image_box(&self, camera: &Camera, plan: &PlanFrame, pose: &GroundPose) -> Option<BoundingBox> {
         let mut b = BoundingBox { u_min_px: f64::INFINITY, v_min_px: f64::INFINITY, u_max_px: f64::NEG_INFINITY, v_max_px: f64::NEG_INFINITY };
-        for p in self.corners_plan(pose) {
-            let px = plan.pixel_from_plan(camera, &p).ok()?;
+        let (s, c) = pose.yaw_rad.sin_cos();
+        for q in self.shape_points().as_slice() {
+            let px = plan.pixel_from_plan(camera, &pose.plan_from_robot(s, c, q)).ok()?;
             b.u_min_px = b.u_min_px.min(px.x);
             b.v_min_px = b.v_min_px.min(px.y);
             b.u_max_px = b.u_max_px.max(px.x);
@@ -183,6 +226,13 @@ pub struct GroundPose {
     pub y_m: f64,
     /// Heading from plan +x towards +y, rad.
     pub yaw_rad: f64,
+}
+
+impl GroundPose {
+    /// A robot-frame point in the plan frame (`s`, `c`: the yaw's sine and cosine).
+    fn plan_from_robot(&self, s: f64, c: f64, q: &Point3<f64>) -> Point3<f64> {
+        Point3::new(self.x_m + c * q.x - s * q.y, self.y_m + s * q.x + c * q.y, q.z)
+    }
 }
 
 /// A prior on the heading (e.g. the direction of motion from neighbouring frames).
@@ -398,7 +448,7 @@ mod tests {
         let (cam, plan, _) = setup();
         // An A1-like quadruped: feet inside the envelope, footprint ahead of the box centre.
         let legged = BodyBox { footprint: Some(Footprint { length_m: 0.37, width_m: 0.26, offset_x_m: 0.04 }), ..BodyBox::cuboid(0.57, 0.30, 0.37, 0.0) };
-        let as_box = BodyBox { footprint: None, ..legged };
+        let as_box = BodyBox { footprint: None, ..legged.clone() };
         let truth = GroundPose { x_m: 2.2, y_m: -0.2, yaw_rad: 0.3 };
         let bbox = legged.image_box(&cam, &plan, &truth).unwrap();
         let cfg = GroundFitConfig { yaw_prior: Some(YawPrior { yaw_rad: truth.yaw_rad, sigma_rad: 0.05 }), ..GroundFitConfig::default() };
@@ -408,8 +458,43 @@ mod tests {
         let biased = fit_ground_pose(&cam, &plan, &as_box, &bbox, &cfg).unwrap();
         assert!(biased.pose.x_m - truth.x_m > 0.05, "{:?}", biased.pose);
         // Without a footprint the lower outline is the box's bottom face.
-        let c = as_box.corners_plan(&truth);
+        let c = as_box.vertices_plan(&truth);
         assert!(c[..4].iter().all(|p| p.z == 0.0) && c[4..].iter().all(|p| (p.z - 0.37).abs() < 1e-12));
+    }
+
+    #[test]
+    fn outline_shape_is_fitted_exactly_and_its_envelope_box_is_biased() {
+        let (cam, plan, body) = setup();
+        // A rounded body: an octagonal prism inside the 0.6 x 0.45 box whose top is chamfered,
+        // so the box's corners are empty (as a Husky's bumpers and wheels leave them).
+        let mut pts = Vec::new();
+        for k in 0..8 {
+            let a = std::f64::consts::TAU * (k as f64 + 0.5) / 8.0;
+            let (x, y) = (0.3 * a.cos() / (std::f64::consts::PI / 8.0).cos(), 0.225 * a.sin() / (std::f64::consts::PI / 8.0).cos());
+            let (x, y) = (x.clamp(-0.3, 0.3), y.clamp(-0.225, 0.225));
+            pts.push(Point3::new(x, y, 0.05));
+            pts.push(Point3::new(0.8 * x, 0.8 * y, 0.35));
+        }
+        let rounded = BodyBox { outline: Some(pts.into()), ..body.clone() };
+        let mut rng = ChaCha8Rng::seed_from_u64(43);
+        let mut biased = 0usize;
+        for _ in 0..40 {
+            let truth = GroundPose { x_m: rng.random_range(2.0..4.0), y_m: rng.random_range(-0.8..0.8), yaw_rad: rng.random_range(-3.0..3.0) };
+            let bbox = rounded.image_box(&cam, &plan, &truth).unwrap();
+            // The box of the outline's projection is that of its plan-frame vertices.
+            let v = rounded.vertices_plan(&truth);
+            assert_eq!(v.len(), 16);
+            let cfg = GroundFitConfig { yaw_prior: Some(YawPrior { yaw_rad: truth.yaw_rad, sigma_rad: 0.05 }), ..GroundFitConfig::default() };
+            let fit = fit_ground_pose(&cam, &plan, &rounded, &bbox, &cfg).unwrap();
+            assert!((fit.pose.x_m - truth.x_m).hypot(fit.pose.y_m - truth.y_m) < 1e-6, "{truth:?} {:?}", fit.pose);
+            assert!(fit.rms_px < 1e-4, "{}", fit.rms_px);
+            // The envelope box fitted to the same detection leaves a residual and moves.
+            let env = fit_ground_pose(&cam, &plan, &body, &bbox, &cfg).unwrap();
+            if (env.pose.x_m - truth.x_m).hypot(env.pose.y_m - truth.y_m) > 0.01 {
+                biased += 1;
+            }
+        }
+        assert!(biased >= 20, "the envelope box was off by > 1 cm on only {biased} of 40 poses");
     }
 
     #[test]
@@ -446,7 +531,7 @@ mod tests {
             fit_ground_pose(&cam, &PlanFrame::from_mount(1.6, 0.05, 0.0).unwrap(), &body, &sky, &GroundFitConfig::default()),
             Err(GroundPoseError::PlanFrame(PlanFrameError::RayMissesPlane { .. }))
         ));
-        let flat = BodyBox { height_m: 0.0, ..body };
+        let flat = BodyBox { height_m: 0.0, ..body.clone() };
         let ok = body.image_box(&cam, &plan, &GroundPose { x_m: 3.0, y_m: 0.0, yaw_rad: 0.0 }).unwrap();
         assert!(matches!(fit_ground_pose(&cam, &plan, &flat, &ok, &GroundFitConfig::default()), Err(GroundPoseError::InvalidBody { .. })));
         assert!((wrap_angle(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
