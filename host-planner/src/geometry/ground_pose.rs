@@ -19,11 +19,11 @@
 
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Matrix2, Matrix3, Point2, Point3, SVector, Vector3};
+use nalgebra::{DMatrix, Isometry3, Matrix2, Matrix3, Point2, Point3, SVector, Vector3};
 
 use super::camera::Camera;
 use super::ippe::{solve_ippe, IppeError};
-use super::lm::{levenberg_marquardt, LmConfig};
+use super::lm::{minimize, LeastSquares, LmConfig};
 use super::plan_frame::{PlanFrame, PlanFrameError};
 
 /// Errors of the ground fit.
@@ -311,20 +311,8 @@ pub fn fit_ground_pose(
     let g = plan.ground_from_pixel(camera, &bottom)?;
     let dir = Vector3::new(g.x, g.y, 0.0).try_normalize(1e-12).unwrap_or_else(Vector3::x);
     let g = g + dir * 0.25 * (body.length_m + body.width_m);
-    let target = detection.as_array();
     let sigma = cfg.edge_sigma_px.max(f64::MIN_POSITIVE);
-    let m = if cfg.yaw_prior.is_some() { 5 } else { 4 };
-    let residuals = |x: &SVector<f64, 3>, r: &mut [f64]| {
-        let pose = GroundPose { x_m: x[0], y_m: x[1], yaw_rad: x[2] };
-        let Some(b) = body.image_box(camera, plan, &pose) else { return false };
-        for (ri, (p, t)) in r.iter_mut().zip(b.as_array().iter().zip(&target)) {
-            *ri = (p - t) / sigma;
-        }
-        if let Some(prior) = &cfg.yaw_prior {
-            r[4] = wrap_angle(x[2] - prior.yaw_rad) / prior.sigma_rad.max(f64::MIN_POSITIVE);
-        }
-        true
-    };
+    let mut problem = EdgeProblem::new(camera, plan, body, detection, [sigma; 4], cfg.yaw_prior);
     let mut starts: Vec<f64> = (0..cfg.yaw_starts.max(1)).map(|k| std::f64::consts::PI * k as f64 / cfg.yaw_starts.max(1) as f64).collect();
     if let Some(prior) = &cfg.yaw_prior {
         // With a prior, both branches of the π symmetry are distinct solutions: start near it.
@@ -336,7 +324,7 @@ pub fn fit_ground_pose(
     let mut best: Option<super::lm::LmOutcome<3>> = None;
     for &yaw0 in &starts {
         let x0 = SVector::<f64, 3>::new(g.x, g.y, yaw0);
-        if let Some(out) = levenberg_marquardt(x0, m, residuals, &cfg.lm)
+        if let Some(out) = minimize(&mut problem, x0, &cfg.lm)
             && best.as_ref().is_none_or(|b| out.cost < b.cost)
         {
             best = Some(out);
@@ -354,10 +342,145 @@ pub fn fit_ground_pose(
     let info = best.information;
     let (covariance, yaw_observable) = covariance_from_information(&info);
     // Edge residuals only (the prior's is not pixels).
-    let mut r = vec![0.0; m];
-    let rr = residuals;
-    let rms_px = if rr(&best.params, &mut r) { (r[..4].iter().map(|v| v * v).sum::<f64>() / 4.0).sqrt() * sigma } else { f64::INFINITY };
+    let mut r = vec![0.0; problem.len()];
+    let rms_px = if problem.residuals(&best.params, &mut r) { (r[..4].iter().map(|v| v * v).sum::<f64>() / 4.0).sqrt() * sigma } else { f64::INFINITY };
     Ok(GroundFit { pose: GroundPose { x_m: best.params[0], y_m: best.params[1], yaw_rad: yaw }, covariance, yaw_observable, rms_px })
+}
+
+/// The ground fit's least-squares problem over `(x_m, y_m, yaw_rad)`: the four edges of the
+/// shape's image box against a detection, each divided by its σ, plus an optional yaw-prior
+/// residual.
+///
+/// Each edge of the image box is the projection of one shape point (the extreme one), so its
+/// derivative is that point's: the Jacobian differentiates only the (up to) four extreme points
+/// instead of re-projecting the whole shape per parameter — with a 40-point outline, 12
+/// projections instead of 120 (a tie between two extreme points is a kink, where either
+/// point's derivative is a valid one-sided slope, as a forward difference's is). The camera's
+/// rotation is taken once as a matrix, so a point costs one 3×3 product and the projection.
+pub(crate) struct EdgeProblem<'a> {
+    camera: &'a Camera,
+    points: ShapePoints<'a>,
+    rotation: Matrix3<f64>,
+    translation: Vector3<f64>,
+    target: [f64; 4],
+    inv_sigma: [f64; 4],
+    prior: Option<YawPrior>,
+    /// The extreme points (u_min, v_min, u_max, v_max) of the last residual evaluation, and where.
+    last: Option<(SVector<f64, 3>, [usize; 4])>,
+}
+
+impl<'a> EdgeProblem<'a> {
+    /// The problem for `detection`, with per-edge σ `sigmas_px` (left, top, right, bottom).
+    pub(crate) fn new(camera: &'a Camera, plan: &PlanFrame, body: &'a BodyBox, detection: &BoundingBox, sigmas_px: [f64; 4], prior: Option<YawPrior>) -> Self {
+        let iso = &plan.camera_from_plan;
+        Self {
+            camera,
+            points: body.shape_points(),
+            rotation: iso.rotation.to_rotation_matrix().into_inner(),
+            translation: iso.translation.vector,
+            target: detection.as_array(),
+            inv_sigma: sigmas_px.map(|s| 1.0 / s.max(f64::MIN_POSITIVE)),
+            prior,
+            last: None,
+        }
+    }
+
+    /// The camera-frame transform of a robot-frame point at `x`: `(A, b)` with `p = A q + b`.
+    fn pose_transform(&self, x: &SVector<f64, 3>) -> (Matrix3<f64>, Vector3<f64>) {
+        let (s, c) = x[2].sin_cos();
+        let yaw = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+        (self.rotation * yaw, self.rotation * Vector3::new(x[0], x[1], 0.0) + self.translation)
+    }
+
+    fn pixel(&self, a: &Matrix3<f64>, b: &Vector3<f64>, q: &Point3<f64>) -> Option<Point2<f64>> {
+        self.camera.project(&Point3::from(a * q.coords + b)).ok()
+    }
+
+    /// The image box at `x` and the index of the point on each edge.
+    fn image_box(&self, x: &SVector<f64, 3>) -> Option<([f64; 4], [usize; 4])> {
+        let (a, b) = self.pose_transform(x);
+        let mut edges = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        let mut at = [0usize; 4];
+        for (i, q) in self.points.as_slice().iter().enumerate() {
+            let p = self.pixel(&a, &b, q)?;
+            for (k, (v, lower)) in [(p.x, true), (p.y, true), (p.x, false), (p.y, false)].into_iter().enumerate() {
+                if (lower && v < edges[k]) || (!lower && v > edges[k]) {
+                    edges[k] = v;
+                    at[k] = i;
+                }
+            }
+        }
+        Some((edges, at))
+    }
+}
+
+impl LeastSquares<3> for EdgeProblem<'_> {
+    fn len(&self) -> usize {
+        if self.prior.is_some() { 5 } else { 4 }
+    }
+
+    fn residuals(&mut self, x: &SVector<f64, 3>, r: &mut [f64]) -> bool {
+        let Some((edges, at)) = self.image_box(x) else { return false };
+        for k in 0..4 {
+            r[k] = (edges[k] - self.target[k]) * self.inv_sigma[k];
+        }
+        if let Some(p) = &self.prior {
+            r[4] = wrap_angle(x[2] - p.yaw_rad) / p.sigma_rad.max(f64::MIN_POSITIVE);
+        }
+        self.last = Some((*x, at));
+        true
+    }
+
+    fn jacobian(&mut self, x: &SVector<f64, 3>, _r: &[f64], jac: &mut DMatrix<f64>) -> bool {
+        let at = match self.last {
+            Some((lx, at)) if lx == *x => at,
+            _ => match self.image_box(x) {
+                Some((_, at)) => at,
+                None => return false,
+            },
+        };
+        let (a, b) = self.pose_transform(x);
+        let points = self.points.as_slice();
+        for j in 0..3 {
+            let h = f64::EPSILON.sqrt() * x[j].abs().max(1e-3);
+            // Forward, or backward where the forward step leaves the domain.
+            let mut done = false;
+            for sign in [1.0, -1.0] {
+                let mut xh = *x;
+                xh[j] += sign * h;
+                let hh = xh[j] - x[j];
+                let (ah, bh) = self.pose_transform(&xh);
+                let mut col = [0.0; 4];
+                let mut ok = true;
+                for k in 0..4 {
+                    let q = &points[at[k]];
+                    match (self.pixel(&a, &b, q), self.pixel(&ah, &bh, q)) {
+                        (Some(p0), Some(p1)) => {
+                            let d = if k % 2 == 0 { p1.x - p0.x } else { p1.y - p0.y };
+                            col[k] = d / hh * self.inv_sigma[k];
+                        }
+                        _ => ok = false,
+                    }
+                }
+                if ok {
+                    for (k, v) in col.into_iter().enumerate() {
+                        jac[(k, j)] = v;
+                    }
+                    done = true;
+                    break;
+                }
+            }
+            if !done {
+                return false;
+            }
+        }
+        if let Some(p) = &self.prior {
+            jac[(4, 0)] = 0.0;
+            jac[(4, 1)] = 0.0;
+            jac[(4, 2)] = 1.0 / p.sigma_rad.max(f64::MIN_POSITIVE);
+        }
+        true
+    }
 }
 
 /// `(JᵀJ)⁻¹`, or, when the yaw direction is (near) unobservable, the position block inverted on
@@ -495,6 +618,36 @@ mod tests {
             }
         }
         assert!(biased >= 20, "the envelope box was off by > 1 cm on only {biased} of 40 poses");
+    }
+
+    #[test]
+    fn edge_jacobian_equals_the_full_forward_difference() {
+        let (cam, plan, body) = setup();
+        let pts: Vec<Point3<f64>> = (0..12)
+            .map(|k| {
+                let a = std::f64::consts::TAU * f64::from(k) / 12.0 + 0.1;
+                Point3::new(0.28 * a.cos(), 0.2 * a.sin(), if k % 2 == 0 { 0.02 } else { 0.31 })
+            })
+            .collect();
+        let shape = BodyBox { outline: Some(pts.into()), ..body };
+        let det = BoundingBox { u_min_px: 500.0, v_min_px: 300.0, u_max_px: 640.0, v_max_px: 400.0 };
+        let prior = Some(YawPrior { yaw_rad: 0.4, sigma_rad: 0.2 });
+        let mut rng = ChaCha8Rng::seed_from_u64(44);
+        for _ in 0..20 {
+            let x = SVector::<f64, 3>::new(rng.random_range(2.0..4.0), rng.random_range(-0.7..0.7), rng.random_range(-3.0..3.0));
+            let mut p = EdgeProblem::new(&cam, &plan, &shape, &det, [2.0, 1.5, 2.0, 3.0], prior);
+            let mut r = vec![0.0; 5];
+            assert!(p.residuals(&x, &mut r));
+            let mut fast = DMatrix::zeros(5, 3);
+            assert!(p.jacobian(&x, &r, &mut fast));
+            // The trait's default: every point re-projected per parameter.
+            let mut q = EdgeProblem::new(&cam, &plan, &shape, &det, [2.0, 1.5, 2.0, 3.0], prior);
+            let mut full = DMatrix::zeros(5, 3);
+            let mut fd = super::super::lm::FnProblem { m: 5, f: |x: &SVector<f64, 3>, r: &mut [f64]| q.residuals(x, r) };
+            assert!(LeastSquares::<3>::jacobian(&mut fd, &x, &r, &mut full));
+            let scale = full.amax().max(1.0);
+            assert!((&fast - &full).amax() < 1e-5 * scale, "{fast} vs {full}");
+        }
     }
 
     #[test]

@@ -27,7 +27,7 @@ use nalgebra::{Matrix2, Matrix4, Point3, Vector2, Vector4};
 use crate::camera_motion::CameraPoseEstimate;
 use crate::filter::{ConstantVelocityConfig, Ekf2, FilterError, Measurement, MeasurementStatus};
 use crate::geometry::camera::Camera;
-use crate::geometry::ground_pose::{fit_ground_pose, ippe_bbox_position, wrap_angle, BodyBox, BoundingBox, GroundFitConfig, YawPrior};
+use crate::geometry::ground_pose::{fit_ground_pose, ippe_bbox_position, wrap_angle, BodyBox, BoundingBox, EdgeProblem, GroundFitConfig, YawPrior};
 
 /// How the robot's position is measured from its box.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -301,26 +301,12 @@ fn refine_weighted(
     fit: &crate::geometry::ground_pose::GroundFit,
     factors: [f64; 4],
 ) -> ((f64, f64), Matrix2<f64>) {
-    use crate::geometry::ground_pose::GroundPose;
     use nalgebra::SVector;
-    let target = [b.u_min_px, b.v_min_px, b.u_max_px, b.v_max_px];
     let sigma = fc.edge_sigma_px.max(1e-6);
-    let prior = fc.yaw_prior;
-    let m = if prior.is_some() { 5 } else { 4 };
-    let residuals = |x: &SVector<f64, 3>, r: &mut [f64]| {
-        let Some(ib) = body.image_box(camera, plan, &GroundPose { x_m: x[0], y_m: x[1], yaw_rad: x[2] }) else { return false };
-        let got = [ib.u_min_px, ib.v_min_px, ib.u_max_px, ib.v_max_px];
-        for i in 0..4 {
-            r[i] = (got[i] - target[i]) / (sigma * factors[i]);
-        }
-        if let Some(p) = prior {
-            r[4] = wrap_angle(x[2] - p.yaw_rad) / p.sigma_rad.max(1e-6);
-        }
-        true
-    };
+    let mut problem = EdgeProblem::new(camera, plan, body, b, factors.map(|f| sigma * f), fc.yaw_prior);
     let x0 = SVector::<f64, 3>::new(fit.pose.x_m, fit.pose.y_m, fit.pose.yaw_rad);
     let fallback = ((fit.pose.x_m, fit.pose.y_m), fit.position_covariance());
-    let Some(out) = crate::geometry::lm::levenberg_marquardt(x0, m, residuals, &fc.lm) else { return fallback };
+    let Some(out) = crate::geometry::lm::minimize(&mut problem, x0, &fc.lm) else { return fallback };
     let moved = (out.params[0] - x0[0]).hypot(out.params[1] - x0[1]);
     // A refinement, not a new solution: stay near the fit (a degenerate view could slide away).
     if !(moved < 0.5 * (body.length_m + body.width_m)) {
