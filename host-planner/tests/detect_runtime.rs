@@ -241,3 +241,18 @@ fn shipped_model_finds_the_robot_in_rendered_scenes() {
         assert!(!wrong, "{name}: wrong class on the robot: {dets:?}");
     }
 }
+
+/// The shipped model's recorded held-out metrics meet the floor the data card claims, and the
+/// file fits the size budget (a re-install of a weaker stage fails here).
+#[test]
+fn shipped_model_metrics_meet_the_floor() {
+    let size = std::fs::metadata(shipped_model()).unwrap().len();
+    assert!(size <= 12 * 1024 * 1024, "{} is {size} bytes (budget 12 MiB)", shipped_model().display());
+    let path = crate_dir().join("models").join("robot-yolo11n.metrics.json");
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    for class in ["ugv", "quadruped"] {
+        let map50 = m["test_heldout_onnx"][class]["mAP50"].as_f64().unwrap_or_else(|| panic!("{}: no test_heldout_onnx.{class}.mAP50", path.display()));
+        assert!(map50 >= 0.9, "{class}: held-out mAP50 {map50} < 0.9 ({})", path.display());
+    }
+    assert_eq!(m["imgsz"].as_u64(), Some(320));
+}

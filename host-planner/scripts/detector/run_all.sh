@@ -1,18 +1,19 @@
 #!/usr/bin/env bash
-# Reproduce the shipped detector in three stages on CPU (seeds fixed; nothing is downloaded):
+# Reproduce the shipped detector in five stages on CPU (seeds fixed; nothing is downloaded):
 #   1. from random initialisation on the broad set (robots down to a few pixels, any occlusion),
 #   2. fine-tuned on the operating-envelope set (every visible robot labelled, see make_dataset.py),
 #   3. fine-tuned further on the same set at a 320-px input (small robots get 1.56x the pixels),
-# then evaluate on the envelope set's held-out split (and the broad one), export and install.
+#   4. fine-tuned again on that set plus 1,600 envelope images from another seed,
+#   5. fine-tuned on both sets plus 1,200 composites (robots cut from one render and pasted into
+#      another with the artefacts of a composite or generated video; make_composites.py),
+# each evaluated on the envelope set's held-out split (and the broad one; stage 5 also on the
+# composites' held-out split); stage 5 is exported and installed into host-planner/models/.
 # Usage: nohup nice -n 19 bash run_all.sh > runs/run_all.log 2>&1 &
-# HOURS1 / HOURS2 (default 1.0 each) and HOURS3 (default 1.4) are the stages' wall-clock budgets.
-# STAGE4=1 also runs an experiment that was not shipped (see models/robot-yolo11n.md): stage 3
-# fine-tuned again on that set plus 1,600 envelope images from another seed (HOURS4, default
-# 1.6), evaluated but not installed. STAGE5=1 runs stage 4 and then fine-tunes it on both sets
-# plus 1,200 composites (robots cut from one render and pasted into another with the artefacts
-# of a composite or generated video; make_composites.py; HOURS5, default 1.0), evaluated on the
-# envelope, broad and composite held-out splits, not installed either. Score any of them where it
-# matters with `eval_tracks.py runs/train/stageN/robot-yolo11n.onnx` (needs the release binary).
+# HOURS1..HOURS5 are the stages' wall-clock budgets (defaults 1.0, 1.0, 1.4, 1.6, 1.0 h: about
+# 6 h of training on 2 cores, plus about 1 h of rendering). STOP_AFTER=3 ends after stage 3 and
+# installs it instead (the model shipped before, mAP50 0.855 / 0.856; see models/robot-yolo11n.md).
+# Score any stage where it matters with `eval_tracks.py runs/train/stageN/robot-yolo11n.onnx`
+# (needs the release binary).
 set -euo pipefail
 cd "$(dirname "$0")"
 mkdir -p runs
@@ -30,9 +31,15 @@ if [ ! -f runs/train/stage2/weights/last.pt ]; then
   python3 train.py --data runs/dataset2/data.yaml --hours "${HOURS2:-1.0}" --name stage2 \
     --init runs/stage1/weights/last.pt --extra-test runs/dataset/data.yaml
 fi
-python3 train.py --data runs/dataset2/data.yaml --imgsz 320 --hours "${HOURS3:-1.4}" --lr0 0.001 --close-mosaic 4 \
-  --name stage3 --init runs/train/stage2/weights/last.pt --extra-test runs/dataset/data.yaml --install
-[ "${STAGE4:-0}" = 1 ] || [ "${STAGE5:-0}" = 1 ] || exit 0
+STOP_AFTER="${STOP_AFTER:-5}"
+case "$STOP_AFTER" in 3 | 5) ;; *) echo "STOP_AFTER must be 3 or 5, got $STOP_AFTER" >&2; exit 2 ;; esac
+install3=()
+[ "$STOP_AFTER" = 3 ] && install3=(--install)
+if [ ! -f runs/train/stage3/weights/last.pt ] || [ "$STOP_AFTER" = 3 ]; then
+  python3 train.py --data runs/dataset2/data.yaml --imgsz 320 --hours "${HOURS3:-1.4}" --lr0 0.001 --close-mosaic 4 \
+    --name stage3 --init runs/train/stage2/weights/last.pt --extra-test runs/dataset/data.yaml "${install3[@]}"
+fi
+[ "$STOP_AFTER" = 3 ] && exit 0
 if [ ! -f runs/dataset3/train.done ]; then
   python3 make_dataset.py --out runs/dataset3 --splits train --train "${TRAIN3:-1600}" --seed 20261215
 fi
@@ -55,7 +62,6 @@ if [ ! -f runs/train/stage4/weights/last.pt ]; then
   python3 train.py --data runs/envelope-23.yaml --imgsz 320 --hours "${HOURS4:-1.6}" --lr0 0.001 --close-mosaic 3 \
     --name stage4 --init runs/train/stage3/weights/last.pt --extra-test runs/dataset/data.yaml
 fi
-[ "${STAGE5:-0}" = 1 ] || exit 0
 if [ ! -f runs/composites/test.done ]; then
   python3 make_composites.py --out runs/composites --train "${TRAIN5:-1200}" --test 300
 fi
@@ -63,4 +69,4 @@ fi
 envelope_yaml runs/envelope-23c.yaml "dataset2/images/train, dataset3/images/train, composites/images/train"
 python3 train.py --data runs/envelope-23c.yaml --imgsz 320 --hours "${HOURS5:-1.0}" --lr0 0.0007 --close-mosaic 2 \
   --name stage5 --init runs/train/stage4/weights/last.pt --extra-test runs/dataset/data.yaml \
-  --extra-test runs/composites/data.yaml
+  --extra-test runs/composites/data.yaml --install
