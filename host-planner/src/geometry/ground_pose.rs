@@ -8,11 +8,14 @@
 //!
 //! The fit is Levenberg–Marquardt over the three unknowns on the four box-edge residuals
 //! (pixels, divided by the detector's σ), from several yaw starts; an optional yaw prior (e.g. the
-//! direction of motion) adds a residual `wrap(yaw − prior)/σ_prior`. The shape is the body box,
-//! or for a robot with a ground [`Footprint`] (a quadruped's feet) the hull of the box's top face
-//! and the footprint ([`BodyBox`] says why). The body box is symmetric
-//! under `yaw + π` (up to a footprint offset), so without a prior the yaw is reported in `[−π/2, π/2)`; a bounding box also
-//! barely constrains yaw near the symmetric views, which the covariance shows.
+//! direction of motion) adds a residual `wrap(yaw − prior)/σ_prior`. The shape is the robot's
+//! convex outline when its robot file gives one (the hull of its meshes, `body.outline_m`), else
+//! the body box, or for a robot with a ground [`Footprint`] (a quadruped's feet) the hull of the
+//! box's top face and the footprint ([`BodyBox`] says why). The body box is symmetric
+//! under `yaw + π` (up to a footprint offset), so without a prior its yaw is reported in
+//! `[−π/2, π/2)`; an outline need not be, so its starts cover the whole circle and its yaw is
+//! reported in `(−π, π]`. A bounding box also barely constrains yaw near the symmetric views,
+//! which the covariance shows.
 //!
 //! [`ippe_bbox_position`] is the paper's estimator for comparison: IPPE on the four box corners
 //! taken as a camera-facing rectangle of the robot's size.
@@ -249,7 +252,8 @@ pub struct YawPrior {
 pub struct GroundFitConfig {
     /// Standard deviation of each detected box edge, px.
     pub edge_sigma_px: f64,
-    /// Number of yaw starts spread over `[0, π)` (plus the prior's, if any).
+    /// Number of yaw starts spread over `[0, π)` (twice as many over `[0, 2π)` for an outline;
+    /// plus the prior's, if any).
     pub yaw_starts: usize,
     /// Optional heading prior.
     pub yaw_prior: Option<YawPrior>,
@@ -313,7 +317,11 @@ pub fn fit_ground_pose(
     let g = g + dir * 0.25 * (body.length_m + body.width_m);
     let sigma = cfg.edge_sigma_px.max(f64::MIN_POSITIVE);
     let mut problem = EdgeProblem::new(camera, plan, body, detection, [sigma; 4], cfg.yaw_prior);
-    let mut starts: Vec<f64> = (0..cfg.yaw_starts.max(1)).map(|k| std::f64::consts::PI * k as f64 / cfg.yaw_starts.max(1) as f64).collect();
+    // A box is symmetric under yaw + π, so starts over [0, π) cover it; an outline (a head, a
+    // mast off-centre) need not be, so its starts go round the whole circle at the same spacing.
+    let symmetric = body.outline.is_none();
+    let (span, n) = if symmetric { (std::f64::consts::PI, cfg.yaw_starts.max(1)) } else { (std::f64::consts::TAU, 2 * cfg.yaw_starts.max(1)) };
+    let mut starts: Vec<f64> = (0..n).map(|k| span * k as f64 / n as f64).collect();
     if let Some(prior) = &cfg.yaw_prior {
         // With a prior, both branches of the π symmetry are distinct solutions: start near it.
         for s in starts.iter_mut() {
@@ -332,7 +340,7 @@ pub fn fit_ground_pose(
     }
     let Some(best) = best else { return Err(GroundPoseError::NoConvergence { starts: starts.len() }) };
     let mut yaw = wrap_angle(best.params[2]);
-    if cfg.yaw_prior.is_none() {
+    if cfg.yaw_prior.is_none() && symmetric {
         // Report the π-symmetric yaw in [−π/2, π/2).
         yaw = wrap_angle(2.0 * yaw) / 2.0;
         if yaw >= std::f64::consts::FRAC_PI_2 {
@@ -618,6 +626,34 @@ mod tests {
             }
         }
         assert!(biased >= 20, "the envelope box was off by > 1 cm on only {biased} of 40 poses");
+    }
+
+    #[test]
+    fn asymmetric_outline_without_prior_is_found_on_the_whole_circle() {
+        let (cam, plan, body) = setup();
+        // A low nose and a tall mast at the back: not symmetric under yaw + π.
+        let mut pts = vec![Point3::new(0.3, 0.1, 0.0), Point3::new(0.3, -0.1, 0.0), Point3::new(0.3, 0.1, 0.08), Point3::new(0.3, -0.1, 0.08)];
+        for (x, z) in [(-0.3, 0.0), (-0.3, 0.35), (0.0, 0.0), (0.0, 0.2)] {
+            pts.push(Point3::new(x, 0.225, z));
+            pts.push(Point3::new(x, -0.225, z));
+        }
+        let shape = BodyBox { outline: Some(pts.into()), ..body };
+        let mut rng = ChaCha8Rng::seed_from_u64(45);
+        let (mut exact, mut far_yaw) = (0, 0);
+        for _ in 0..40 {
+            let truth = GroundPose { x_m: rng.random_range(2.0..4.0), y_m: rng.random_range(-0.8..0.8), yaw_rad: rng.random_range(-3.1..3.1) };
+            let bbox = shape.image_box(&cam, &plan, &truth).unwrap();
+            let fit = fit_ground_pose(&cam, &plan, &shape, &bbox, &GroundFitConfig::default()).unwrap();
+            if (fit.pose.x_m - truth.x_m).hypot(fit.pose.y_m - truth.y_m) < 0.01 {
+                exact += 1;
+            }
+            // Reported on the whole circle, not folded into [−π/2, π/2).
+            if fit.pose.yaw_rad.abs() > std::f64::consts::FRAC_PI_2 {
+                far_yaw += 1;
+            }
+        }
+        assert!(exact >= 34, "only {exact} of 40 noise-free fits within 1 cm");
+        assert!(far_yaw > 5, "{far_yaw}");
     }
 
     #[test]
