@@ -202,21 +202,15 @@ impl BodyBox {
     /// bottom face), then the top face.
     pub fn vertices_plan(&self, pose: &GroundPose) -> Vec<Point3<f64>> {
         let (s, c) = pose.yaw_rad.sin_cos();
-        self.shape_points().as_slice().iter().map(|q| pose.plan_from_robot(s, c, q)).collect()
+        let to_plan = |q: &Point3<f64>| Point3::new(pose.x_m + c * q.x - s * q.y, pose.y_m + s * q.x + c * q.y, q.z);
+        self.shape_points().as_slice().iter().map(to_plan).collect()
     }
 
     /// The image bounding box of the body at `pose` (`None` if a point is behind the camera).
     pub fn image_box(&self, camera: &Camera, plan: &PlanFrame, pose: &GroundPose) -> Option<BoundingBox> {
-        let mut b = BoundingBox { u_min_px: f64::INFINITY, v_min_px: f64::INFINITY, u_max_px: f64::NEG_INFINITY, v_max_px: f64::NEG_INFINITY };
-        let (s, c) = pose.yaw_rad.sin_cos();
-        for q in self.shape_points().as_slice() {
-            let px = plan.pixel_from_plan(camera, &pose.plan_from_robot(s, c, q)).ok()?;
-            b.u_min_px = b.u_min_px.min(px.x);
-            b.v_min_px = b.v_min_px.min(px.y);
-            b.u_max_px = b.u_max_px.max(px.x);
-            b.v_max_px = b.v_max_px.max(px.y);
-        }
-        Some(b)
+        let x = SVector::<f64, 3>::new(pose.x_m, pose.y_m, pose.yaw_rad);
+        let ([u_min_px, v_min_px, u_max_px, v_max_px], _) = ShapeProjector::new(camera, plan, self).image_box(&x)?;
+        Some(BoundingBox { u_min_px, v_min_px, u_max_px, v_max_px })
     }
 }
 
@@ -229,13 +223,6 @@ pub struct GroundPose {
     pub y_m: f64,
     /// Heading from plan +x towards +y, rad.
     pub yaw_rad: f64,
-}
-
-impl GroundPose {
-    /// A robot-frame point in the plan frame (`s`, `c`: the yaw's sine and cosine).
-    fn plan_from_robot(&self, s: f64, c: f64, q: &Point3<f64>) -> Point3<f64> {
-        Point3::new(self.x_m + c * q.x - s * q.y, self.y_m + s * q.x + c * q.y, q.z)
-    }
 }
 
 /// A prior on the heading (e.g. the direction of motion from neighbouring frames).
@@ -355,42 +342,20 @@ pub fn fit_ground_pose(
     Ok(GroundFit { pose: GroundPose { x_m: best.params[0], y_m: best.params[1], yaw_rad: yaw }, covariance, yaw_observable, rms_px })
 }
 
-/// The ground fit's least-squares problem over `(x_m, y_m, yaw_rad)`: the four edges of the
-/// shape's image box against a detection, each divided by its σ, plus an optional yaw-prior
-/// residual.
-///
-/// Each edge of the image box is the projection of one shape point (the extreme one), so its
-/// derivative is that point's: the Jacobian differentiates only the (up to) four extreme points
-/// instead of re-projecting the whole shape per parameter — with a 40-point outline, 12
-/// projections instead of 120 (a tie between two extreme points is a kink, where either
-/// point's derivative is a valid one-sided slope, as a forward difference's is). The camera's
-/// rotation is taken once as a matrix, so a point costs one 3×3 product and the projection.
-pub(crate) struct EdgeProblem<'a> {
+/// A shape's points projected into the first camera for a pose `(x_m, y_m, yaw_rad)`, with the
+/// camera's rotation taken once as a matrix (a point costs one 3×3 product and the
+/// projection). [`BodyBox::image_box`] and the fit's [`EdgeProblem`] both project through it.
+struct ShapeProjector<'a> {
     camera: &'a Camera,
     points: ShapePoints<'a>,
     rotation: Matrix3<f64>,
     translation: Vector3<f64>,
-    target: [f64; 4],
-    inv_sigma: [f64; 4],
-    prior: Option<YawPrior>,
-    /// The extreme points (u_min, v_min, u_max, v_max) of the last residual evaluation, and where.
-    last: Option<(SVector<f64, 3>, [usize; 4])>,
 }
 
-impl<'a> EdgeProblem<'a> {
-    /// The problem for `detection`, with per-edge σ `sigmas_px` (left, top, right, bottom).
-    pub(crate) fn new(camera: &'a Camera, plan: &PlanFrame, body: &'a BodyBox, detection: &BoundingBox, sigmas_px: [f64; 4], prior: Option<YawPrior>) -> Self {
+impl<'a> ShapeProjector<'a> {
+    fn new(camera: &'a Camera, plan: &PlanFrame, body: &'a BodyBox) -> Self {
         let iso = &plan.camera_from_plan;
-        Self {
-            camera,
-            points: body.shape_points(),
-            rotation: iso.rotation.to_rotation_matrix().into_inner(),
-            translation: iso.translation.vector,
-            target: detection.as_array(),
-            inv_sigma: sigmas_px.map(|s| 1.0 / s.max(f64::MIN_POSITIVE)),
-            prior,
-            last: None,
-        }
+        Self { camera, points: body.shape_points(), rotation: iso.rotation.to_rotation_matrix().into_inner(), translation: iso.translation.vector }
     }
 
     /// The camera-frame transform of a robot-frame point at `x`: `(A, b)` with `p = A q + b`.
@@ -404,15 +369,17 @@ impl<'a> EdgeProblem<'a> {
         self.camera.project(&Point3::from(a * q.coords + b)).ok()
     }
 
-    /// The image box at `x` and the index of the point on each edge.
+    /// The image box `[u_min, v_min, u_max, v_max]` at `x` and the index of the point on each
+    /// edge (`None` if a point is behind the camera).
     fn image_box(&self, x: &SVector<f64, 3>) -> Option<([f64; 4], [usize; 4])> {
         let (a, b) = self.pose_transform(x);
         let mut edges = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
         let mut at = [0usize; 4];
         for (i, q) in self.points.as_slice().iter().enumerate() {
             let p = self.pixel(&a, &b, q)?;
-            for (k, (v, lower)) in [(p.x, true), (p.y, true), (p.x, false), (p.y, false)].into_iter().enumerate() {
-                if (lower && v < edges[k]) || (!lower && v > edges[k]) {
+            for (k, lower, v) in [(0, true, p.x), (1, true, p.y), (2, false, p.x), (3, false, p.y)] {
+                let further = if lower { v < edges[k] } else { v > edges[k] };
+                if further {
                     edges[k] = v;
                     at[k] = i;
                 }
@@ -422,13 +389,44 @@ impl<'a> EdgeProblem<'a> {
     }
 }
 
+/// The ground fit's least-squares problem over `(x_m, y_m, yaw_rad)`: the four edges of the
+/// shape's image box against a detection, each divided by its σ, plus an optional yaw-prior
+/// residual.
+///
+/// Each edge of the image box is the projection of one shape point (the extreme one), so its
+/// derivative is that point's: the Jacobian differentiates only the (up to) four extreme points
+/// instead of re-projecting the whole shape per parameter — with a 40-point outline, 16
+/// projections instead of 120 (a tie between two extreme points is a kink, where either
+/// point's derivative is a valid one-sided slope, as a forward difference's is).
+pub(crate) struct EdgeProblem<'a> {
+    shape: ShapeProjector<'a>,
+    target: [f64; 4],
+    inv_sigma: [f64; 4],
+    prior: Option<YawPrior>,
+    /// The extreme points (u_min, v_min, u_max, v_max) of the last residual evaluation, and where.
+    last: Option<(SVector<f64, 3>, [usize; 4])>,
+}
+
+impl<'a> EdgeProblem<'a> {
+    /// The problem for `detection`, with per-edge σ `sigmas_px` (left, top, right, bottom).
+    pub(crate) fn new(camera: &'a Camera, plan: &PlanFrame, body: &'a BodyBox, detection: &BoundingBox, sigmas_px: [f64; 4], prior: Option<YawPrior>) -> Self {
+        Self {
+            shape: ShapeProjector::new(camera, plan, body),
+            target: detection.as_array(),
+            inv_sigma: sigmas_px.map(|s| 1.0 / s.max(f64::MIN_POSITIVE)),
+            prior,
+            last: None,
+        }
+    }
+}
+
 impl LeastSquares<3> for EdgeProblem<'_> {
     fn len(&self) -> usize {
         if self.prior.is_some() { 5 } else { 4 }
     }
 
     fn residuals(&mut self, x: &SVector<f64, 3>, r: &mut [f64]) -> bool {
-        let Some((edges, at)) = self.image_box(x) else { return false };
+        let Some((edges, at)) = self.shape.image_box(x) else { return false };
         for k in 0..4 {
             r[k] = (edges[k] - self.target[k]) * self.inv_sigma[k];
         }
@@ -440,46 +438,38 @@ impl LeastSquares<3> for EdgeProblem<'_> {
     }
 
     fn jacobian(&mut self, x: &SVector<f64, 3>, _r: &[f64], jac: &mut DMatrix<f64>) -> bool {
+        let shape = &self.shape;
         let at = match self.last {
             Some((lx, at)) if lx == *x => at,
-            _ => match self.image_box(x) {
+            _ => match shape.image_box(x) {
                 Some((_, at)) => at,
                 None => return false,
             },
         };
-        let (a, b) = self.pose_transform(x);
-        let points = self.points.as_slice();
+        let points = shape.points.as_slice();
+        // The edge coordinate of point `at[k]` under the transform `(a, b)`.
+        let edges = |a: &Matrix3<f64>, b: &Vector3<f64>| -> Option<[f64; 4]> {
+            let mut e = [0.0; 4];
+            for (k, ek) in e.iter_mut().enumerate() {
+                let p = shape.pixel(a, b, &points[at[k]])?;
+                *ek = if k % 2 == 0 { p.x } else { p.y };
+            }
+            Some(e)
+        };
+        let (a, b) = shape.pose_transform(x);
+        let Some(e0) = edges(&a, &b) else { return false };
         for j in 0..3 {
             let h = f64::EPSILON.sqrt() * x[j].abs().max(1e-3);
             // Forward, or backward where the forward step leaves the domain.
-            let mut done = false;
-            for sign in [1.0, -1.0] {
+            let stepped = [h, -h].into_iter().find_map(|step| {
                 let mut xh = *x;
-                xh[j] += sign * h;
-                let hh = xh[j] - x[j];
-                let (ah, bh) = self.pose_transform(&xh);
-                let mut col = [0.0; 4];
-                let mut ok = true;
-                for k in 0..4 {
-                    let q = &points[at[k]];
-                    match (self.pixel(&a, &b, q), self.pixel(&ah, &bh, q)) {
-                        (Some(p0), Some(p1)) => {
-                            let d = if k % 2 == 0 { p1.x - p0.x } else { p1.y - p0.y };
-                            col[k] = d / hh * self.inv_sigma[k];
-                        }
-                        _ => ok = false,
-                    }
-                }
-                if ok {
-                    for (k, v) in col.into_iter().enumerate() {
-                        jac[(k, j)] = v;
-                    }
-                    done = true;
-                    break;
-                }
-            }
-            if !done {
-                return false;
+                xh[j] += step;
+                let (ah, bh) = shape.pose_transform(&xh);
+                edges(&ah, &bh).map(|e| (e, xh[j] - x[j]))
+            });
+            let Some((e1, hh)) = stepped else { return false };
+            for k in 0..4 {
+                jac[(k, j)] = (e1[k] - e0[k]) / hh * self.inv_sigma[k];
             }
         }
         if let Some(p) = &self.prior {
