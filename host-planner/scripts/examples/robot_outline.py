@@ -100,9 +100,15 @@ def transform(points: np.ndarray, pos, quat) -> np.ndarray:
     return points @ m.T + np.asarray(pos)
 
 
-def model_vertices(model: str, length_m):
-    """World vertices of MODEL placed by the renderer at the origin, yaw 0, and the measured box
-    (min xyz, max xyz) the example robot files use."""
+def _examples():
+    """`render_examples` (imported late: it imports this module)."""
+    import render_examples
+
+    return render_examples
+
+
+def model_vertices(model: str, length_m) -> np.ndarray:
+    """World vertices (N x 3) of MODEL's visual shapes, placed by the renderer at the origin, yaw 0."""
     s = R._session()
     uid = R._place_robot(s, R.RobotPose(model, 0.0, 0.0, 0.0, length_m=length_m), 0, None)
     c = s.client
@@ -126,17 +132,15 @@ def model_vertices(model: str, length_m):
         else:
             local = primitive(geom, dims)
         pts.append(transform(transform(local, lpos, lquat), wpos, wquat))
-    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-    for link in range(-1, p.getNumJoints(uid, physicsClientId=c)):
-        a, b = p.getAABB(uid, link, physicsClientId=c)
-        lo, hi = np.minimum(lo, a), np.maximum(hi, b)
     R._hide(s, uid)
-    return np.vstack(pts), lo, hi
+    return np.vstack(pts)
 
 
 def outline(model: str, length_m, n_points: int):
-    """(outline points in the robot frame (K x 3), measured box dims (l, w, h))."""
-    v, lo, hi = model_vertices(model, length_m)
+    """(outline points in the robot frame (K x 3), and the measured box's min and max xyz that
+    the example robot files' body boxes come from (`render_examples.measure_robot`))."""
+    v = model_vertices(model, length_m)
+    lo, hi = _examples().measure_robot(model, length_m)
     centre = (lo + hi) / 2.0
     v = v - np.array([centre[0], centre[1], 0.0])
     v[:, 2] -= lo[2]
@@ -152,25 +156,18 @@ def outline(model: str, length_m, n_points: int):
             chosen.append(k)
             dist = np.minimum(dist, np.linalg.norm(pts - pts[k], axis=1))
         pts = pts[sorted(chosen)]
-    return pts, hi - lo
+    return pts, lo, hi
 
 
-def cuboid(dims) -> np.ndarray:
-    lx, ly, lz = dims
-    return np.array([[sx * lx / 2, sy * ly / 2, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, lz)])
-
-
-def check(model: str, length_m, pts: np.ndarray, dims, n: int) -> None:
+def check(model: str, length_m, pts: np.ndarray, lo, hi, n: int) -> None:
     """Rendered mask box vs projected boxes at n seeded poses: largest and mean edge errors."""
-    sys.path.insert(0, HERE)
-    import render_examples as E  # the examples' camera and projection
-
+    E = _examples()  # the examples' camera and projection
     cam = E.CAMERA
     k = R.Intrinsics(cam["fx"], cam["fy"], cam["cx"], cam["cy"], cam["width"], cam["height"])
     mount = R.Mount(cam["height_m"], cam["pitch_deg"], cam["roll_deg"])
     rng = np.random.default_rng(7)
-    _, lo, hi = model_vertices(model, length_m)
     centre = (lo + hi) / 2.0
+    dims = hi - lo
     errs = {"outline": [], "body box": []}
     for _ in range(n):
         x, y, yaw = rng.uniform(1.6, 4.0), rng.uniform(-0.8, 0.8), rng.uniform(-math.pi, math.pi)
@@ -183,8 +180,9 @@ def check(model: str, length_m, pts: np.ndarray, dims, n: int) -> None:
         b = boxes[0]
         truth = np.array([b.x0, b.y0, b.x1, b.y1])  # pixel edges (x1, y1 exclusive)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        for name, shape in (("outline", pts), ("body box", cuboid(dims))):
-            uv = E.project(shape @ rot.T + np.array([x, y, 0.0]), cam)
+        corners = E.box_corners(x, y, yaw, dims[0], dims[1], 0.0, dims[2])
+        for name, plan_pts in (("outline", pts @ rot.T + np.array([x, y, 0.0])), ("body box", corners)):
+            uv = E.project(plan_pts, cam)
             box = np.array([uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()])
             errs[name].append(np.abs(box - truth))
     for name, e in errs.items():
@@ -224,12 +222,13 @@ def main() -> None:
     ap.add_argument("--check", type=int, default=0, help="renders to compare the boxes on")
     ap.add_argument("--write", action="append", default=[], help="robot file(s) to write the outline into")
     a = ap.parse_args()
-    pts, dims = outline(a.model, a.length_m, a.points)
+    pts, lo, hi = outline(a.model, a.length_m, a.points)
+    dims = hi - lo
     line = toml_line(pts)
     print(f"{a.model}: {len(pts)} outline points, measured box {dims[0]:.3f} x {dims[1]:.3f} x {dims[2]:.3f} m")
     if a.check:
         written = [[float(x) for x in t.split(",")] for t in re.findall(r"\[([^\[\]]+)\]", line)]
-        check(a.model, a.length_m, np.array(written), dims, a.check)  # the rounded points, as written
+        check(a.model, a.length_m, np.array(written), lo, hi, a.check)  # the rounded points, as written
     for path in a.write:
         write(path, line, a.model)
         print(f"wrote {path}")
