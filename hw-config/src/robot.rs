@@ -665,7 +665,9 @@ fn validate_outline(v: &mut Validator, b: &Body, outline: &[[f64; 3]]) {
                 v.fail(
                     format!("body.outline_m[{i}]"),
                     format!(
-                        "a finite point within the body box grown by 20 % + 2 cm (|x| <= {hl:.3}, |y| <= {hw:.3}, {bottom:.3} <= z <= {top:.3}; m, robot frame)"
+                        "a finite point within the body box grown by {:.0} % + {:.0} cm (|x| <= {hl:.3}, |y| <= {hw:.3}, {bottom:.3} <= z <= {top:.3}; m, robot frame)",
+                        100.0 * OUTLINE_TOLERANCE_FRACTION,
+                        100.0 * OUTLINE_TOLERANCE_M
                     ),
                     format!("[{}, {}, {}]", fmt_f(p[0]), fmt_f(p[1]), fmt_f(p[2])),
                 );
