@@ -10,8 +10,9 @@
 //!   `scripts/examples/robot_outline.py`, not fitted to these videos); with the body box alone
 //!   the same fit gave ATE 0.013–0.030 m, and before the A1's feet rectangle it placed the A1
 //!   ~10 cm too far;
-//! - with the shipped detector (when it and ONNX Runtime are present), the bounds:
-//!   ATE ≤ 0.05 m with a static camera, ≤ 0.08 m with a moving one, final ≤ 0.05 m.
+//! - with the shipped detector (when it and ONNX Runtime are present; under CI their absence is
+//!   a failure), the bounds: ATE ≤ 0.05 m with a static camera, ≤ 0.08 m with a moving
+//!   one, final ≤ 0.05 m.
 //!
 //! Needs ffmpeg to decode: without it the test prints "SKIPPED: ..." and passes, unless the
 //! environment variable CI is set.
@@ -98,6 +99,8 @@ fn rendered_videos_meet_the_accuracy_bounds() {
     let model = resolve_model(Path::new(SHIPPED_MODEL));
     let detector = model.exists() && onnxruntime_available();
     if !detector {
+        // The detector rows are asserted too: in CI a missing model or runtime is a failure.
+        assert!(std::env::var_os("CI").is_none(), "{} or ONNX Runtime missing (CI is set; pip install onnxruntime==1.31.1)", model.display());
         println!("SKIPPED: detector rows ({} or ONNX Runtime missing); rows below use the renderer's boxes", model.display());
     }
     println!("{:<11} {:<7} {:<10} {:<11} {:>9} {:>9} {:>9} {:>11}", "video", "camera", "boxes", "method", "ATE RMSE", "final", "max", "camera err");
