@@ -7,6 +7,7 @@
 //! * [`camera::CameraConfig`] — `cameras/*.toml`: image size, pinhole intrinsics with
 //!   Brown–Conrady distortion, and the camera's mount (height, pitch, roll);
 //! * [`profiles`] — the profiles shipped with the project.
+//! * [`key`] — pre-shared key files: read with permission, size and strength checks; written 0600.
 //! * [`edit`] — section-aware edits of a file's text that keep the rest as written (derived
 //!   copies: a loopback rig's or a simulated run's robot file).
 //!
@@ -28,6 +29,7 @@
 pub mod camera;
 pub mod error;
 pub mod edit;
+pub mod key;
 pub mod profiles;
 pub mod robot;
 mod validate;

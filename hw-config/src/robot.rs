@@ -66,7 +66,10 @@
 //!
 //! [network]
 //! listen = "0.0.0.0:7450"
-//! key_file = "keys/robot.key"      # hex pre-shared key; relative to this file
+//! key_file = "keys/robot.key"      # hex pre-shared key, mode 0600; relative to this file
+//! state_dir = "state"              # the replay guard's record (fsynced); relative to this file
+//! clock = "synchronized"           # "synchronized" (RTC or NTP) | "unsynchronized" (see WallClock)
+//! max_plan_age_s = 30.0            # with a synchronized clock: plans older (or newer) are refused
 //! status_rate_hz = 10.0
 //! max_clients = 4
 //! ```
@@ -379,6 +382,22 @@ pub struct SafetyConfig {
     pub max_path_length_m: f64,
 }
 
+/// Whether the robot's wall clock can be trusted: `network.clock`.
+///
+/// The gateway refuses a recorded plan after a restart with its persisted replay guard
+/// (`network.state_dir`) whatever the clock. With a synchronized clock it also refuses plans
+/// whose `created_unix_ms` is more than `network.max_plan_age_s` away from its own time (either
+/// way), and sequence numbers above its time in microseconds plus that allowance, which also
+/// covers a robot whose state directory was wiped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WallClock {
+    /// The clock is set at boot (a real-time clock, or NTP/chrony before the runtime starts).
+    Synchronized,
+    /// No trustworthy wall clock (no RTC and no time sync before start): plan ages are not checked.
+    Unsynchronized,
+}
+
 /// The gateway's network settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NetworkConfig {
@@ -386,6 +405,13 @@ pub struct NetworkConfig {
     pub listen: SocketAddr,
     /// Pre-shared key file (hex), resolved against the robot file's folder.
     pub key_file: PathBuf,
+    /// Where the gateway keeps its replay guard (one file per robot), resolved against the robot
+    /// file's folder.
+    pub state_dir: PathBuf,
+    /// Whether the wall clock is trusted for plan freshness.
+    pub clock: WallClock,
+    /// With a synchronized clock: the most a plan's creation time may differ from the robot's, s.
+    pub max_plan_age_s: f64,
     /// Status stream rate, Hz.
     pub status_rate_hz: f64,
     /// Most simultaneous planner connections.
@@ -439,6 +465,9 @@ struct RawRobot {
 struct RawNetwork {
     listen: String,
     key_file: PathBuf,
+    state_dir: PathBuf,
+    clock: WallClock,
+    max_plan_age_s: f64,
     status_rate_hz: f64,
     max_clients: u32,
 }
@@ -595,7 +624,11 @@ impl RobotConfig {
         if n.key_file.as_os_str().is_empty() {
             v.fail("network.key_file", "a path", "\"\"");
         }
-        v.above_at_most("network.status_rate_hz", n.status_rate_hz, 0.0, 100.0);
+        if n.state_dir.as_os_str().is_empty() {
+            v.fail("network.state_dir", "a path", "\"\"");
+        }
+        v.within("network.max_plan_age_s", n.max_plan_age_s, 1.0, 3600.0);
+        v.within("network.status_rate_hz", n.status_rate_hz, 0.1, 100.0);
         v.int_within("network.max_clients", i64::from(n.max_clients), 1, 64);
 
         v.finish(&source)?;
@@ -603,11 +636,9 @@ impl RobotConfig {
         let (Some(name), Some(platform), Some(protocol), Some(listen)) = (name, platform, driver, listen) else {
             return Err(ConfigError::Invalid { file: source, errors: Vec::new() });
         };
-        let key_file = if n.key_file.is_relative() {
-            source.parent().unwrap_or(Path::new("")).join(&n.key_file)
-        } else {
-            n.key_file.clone()
-        };
+        let beside = |p: &Path| if p.is_relative() { source.parent().unwrap_or(Path::new("")).join(p) } else { p.to_path_buf() };
+        let key_file = beside(&n.key_file);
+        let state_dir = beside(&n.state_dir);
         Ok(RobotConfig {
             source,
             name,
@@ -622,6 +653,9 @@ impl RobotConfig {
             network: NetworkConfig {
                 listen,
                 key_file,
+                state_dir,
+                clock: n.clock,
+                max_plan_age_s: n.max_plan_age_s,
                 status_rate_hz: n.status_rate_hz,
                 max_clients: n.max_clients,
             },

@@ -37,7 +37,8 @@ fn read_ack(s: &mut TcpStream, key: &AuthKey, guard: &mut ReplayGuard) -> AckRes
 fn main() {
     let trials: usize = std::env::var("DTN_BENCH_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(50);
     let s = IpcSettings::unique_for_test("plan");
-    let cfg = RobotConfig::from_toml_str(profiles::ROBOT_UGV_ODRIVE, "ugv-odrive.toml").unwrap();
+    let mut cfg = RobotConfig::from_toml_str(profiles::ROBOT_UGV_ODRIVE, "ugv-odrive.toml").unwrap();
+    cfg.network.state_dir = std::env::temp_dir().join(format!("dtn-bench-plan-latency-{}", std::process::id()));
     let stop = Arc::new(AtomicBool::new(false));
     let (c, ss, st) = (cfg.clone(), s.clone(), stop.clone());
     let follower = std::thread::spawn(move || robot_runtime::follower::process::run(&c, &ss, &MonotonicClock, &st).unwrap());
@@ -74,7 +75,7 @@ fn main() {
         let plan = Plan {
             plan_id: PlanId(t as u32 + 1),
             robot: RobotName::try_from("ugv-odrive").unwrap(),
-            created_unix_ms: 1,
+            created_unix_ms: std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_millis() as u64,
             frame: PlanFrame { kind: PlanFrameKind::GroundUnderFirstCamera, camera_height_mm: 1000, camera_pitch_mrad: 0, camera_roll_mrad: 0 },
             start: PoseMm::default(),
             waypoints,

@@ -39,7 +39,7 @@ fn children_of(parent: u32) -> Vec<(u32, String)> {
 fn main() {
     let dir = std::env::temp_dir().join(format!("dtn-rss-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("robot.key"), "00112233445566778899aabbccddeeff").unwrap();
+    hw_config::key::write_key_file(&dir.join("robot.key"), "00112233445566778899aabbccddeeff").unwrap();
     let port = |udp: bool| {
         if udp {
             std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()

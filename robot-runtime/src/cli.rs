@@ -124,6 +124,10 @@ pub enum Command {
         /// Gateway start check (passed on to the gateway).
         #[arg(long, value_enum, default_value_t = StartCheckArg::Config)]
         start_check: StartCheckArg,
+        /// Accept a key file that its group or others can read or write (warns; passed on to
+        /// the gateway). Without it such a key file is refused.
+        #[arg(long)]
+        allow_insecure_key: bool,
     },
     /// The gateway process: TCP for planners ↔ IPC.
     Gateway {
@@ -133,6 +137,9 @@ pub enum Command {
         /// Which pose a plan's start is checked against.
         #[arg(long, value_enum, default_value_t = StartCheckArg::Config)]
         start_check: StartCheckArg,
+        /// Accept a key file that its group or others can read or write (warns).
+        #[arg(long)]
+        allow_insecure_key: bool,
     },
     /// The follower process: plan + odometry → velocity commands.
     Follower {
@@ -151,6 +158,18 @@ pub enum Command {
         /// The robot file.
         #[arg(long, short)]
         config: PathBuf,
+        /// Accept a key file that its group or others can read or write (warns).
+        #[arg(long)]
+        allow_insecure_key: bool,
+    },
+    /// Write a new random pre-shared key (32 bytes, hex) readable by its owner only (0600).
+    Keygen {
+        /// The key file to write (the robot file's network.key_file; the planner gets a copy).
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Replace an existing file.
+        #[arg(long)]
+        force: bool,
     },
     /// Print the state of the running processes (from IPC).
     Status {
@@ -210,9 +229,14 @@ impl Failure {
             if let Some(ge) = cause.downcast_ref::<crate::gateway::GatewayError>() {
                 use crate::gateway::GatewayError as G;
                 match ge {
-                    G::KeyFile { .. } | G::Key { .. } => {
+                    G::KeyFile(_) => {
                         is_config = true;
                         fields.push("network.key_file".into());
+                    }
+                    // A state file that cannot be read or written does not heal by restarting.
+                    G::ReplayState(_) => {
+                        is_config = true;
+                        fields.push("network.state_dir".into());
                     }
                     G::Bind { .. } => fields.push("network.listen".into()),
                     _ => {}

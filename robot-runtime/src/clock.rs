@@ -35,6 +35,12 @@ pub fn monotonic_now_ns() -> u64 {
     (ts.tv_sec as u64).saturating_mul(1_000_000_000).saturating_add(ts.tv_nsec as u64)
 }
 
+/// The wall clock (`CLOCK_REALTIME`) in microseconds since the Unix epoch (0 before 1970). Used
+/// only where the robot file says the wall clock is trusted (`network.clock`).
+pub fn unix_now_us() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX))
+}
+
 /// A clock that moves only when told to (tests, replays, simulations).
 #[derive(Debug, Default)]
 pub struct ManualClock {

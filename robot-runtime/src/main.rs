@@ -55,9 +55,23 @@ fn load(config: &Path) -> anyhow::Result<RobotConfig> {
     Ok(RobotConfig::load(config)?)
 }
 
-fn check_config(config: &Path) -> anyhow::Result<()> {
+fn key_policy(allow_insecure_key: bool) -> hw_config::key::KeyFilePolicy {
+    hw_config::key::KeyFilePolicy { allow_shared_permissions: allow_insecure_key }
+}
+
+fn keygen(out: &Path, force: bool) -> anyhow::Result<()> {
+    if out.exists() && !force {
+        anyhow::bail!("{}: exists; pass --force to replace it (the planners holding the old key stop working)", out.display());
+    }
+    let hex = hw_config::key::random_key_hex().context("reading /dev/urandom")?;
+    hw_config::key::write_key_file(out, &hex).with_context(|| format!("writing {}", out.display()))?;
+    println!("{}: new 32-byte key, mode 0600; give the planner a copy (dreamtonav send --key FILE)", out.display());
+    Ok(())
+}
+
+fn check_config(config: &Path, allow_insecure_key: bool) -> anyhow::Result<()> {
     let cfg = load(config)?;
-    let key = gateway::load_key(&cfg)?;
+    let key = gateway::load_key(&cfg, key_policy(allow_insecure_key))?;
     println!("{}: ok", config.display());
     println!("  robot     : {} ({})", cfg.name, cfg.kind.as_str());
     println!("  driver    : {}{}", cfg.driver.protocol.as_str(), if cfg.driver.dry_run { " (dry run)" } else { "" });
@@ -65,6 +79,11 @@ fn check_config(config: &Path) -> anyhow::Result<()> {
     println!("  follower  : {} Hz", cfg.follower.rate_hz);
     println!("  network   : {} (max {} clients, status {} Hz)", cfg.network.listen, cfg.network.max_clients, cfg.network.status_rate_hz);
     println!("  key file  : {} ({} bytes)", cfg.network.key_file.display(), key.as_bytes().len());
+    let age = match cfg.network.clock {
+        hw_config::robot::WallClock::Synchronized => format!("plans older or newer than {} s refused", cfg.network.max_plan_age_s),
+        hw_config::robot::WallClock::Unsynchronized => "clock unsynchronized: plan age not checked".to_string(),
+    };
+    println!("  replay    : {} ({age})", gateway::replay_store::ReplayStore::path_for(&cfg.network.state_dir, &cfg.name).display());
     Ok(())
 }
 
@@ -113,16 +132,21 @@ fn status(settings: &IpcSettings, watch: bool) -> anyhow::Result<()> {
 fn up(
     config: &Path,
     start_check: robot_runtime::cli::StartCheckArg,
+    allow_insecure_key: bool,
     settings: &IpcSettings,
     global_args: Vec<std::ffi::OsString>,
 ) -> anyhow::Result<i32> {
+    let mut gateway_args: Vec<std::ffi::OsString> = vec!["--start-check".into(), start_check.as_arg().into()];
+    if allow_insecure_key {
+        gateway_args.push("--allow-insecure-key".into());
+    }
     let stop = shutdown_flag()?;
     let exe = std::env::current_exe().context("locating this binary to start the processes")?;
     let opts = supervisor::SupervisorOptions {
         exe,
         config: config.to_path_buf(),
         ipc: settings.clone(),
-        gateway_args: vec!["--start-check".into(), start_check.as_arg().into()],
+        gateway_args,
         global_args,
         backoff: supervisor::Backoff::default(),
     };
@@ -140,7 +164,8 @@ fn main() -> ExitCode {
         Command::Gateway { config, .. } => ("gateway", Some(config)),
         Command::Follower { config } => ("follower", Some(config)),
         Command::Driver { config } => ("driver", Some(config)),
-        Command::CheckConfig { config } => ("check-config", Some(config)),
+        Command::CheckConfig { config, .. } => ("check-config", Some(config)),
+        Command::Keygen { out, .. } => ("keygen", Some(out)),
         Command::Status { .. } => ("status", None),
         Command::Sim(_) => ("sim", None),
     };
@@ -151,12 +176,14 @@ fn main() -> ExitCode {
         return ExitCode::FAILURE;
     }
     let result: anyhow::Result<i32> = (|| match &cli.command {
-        Command::Up { config, start_check } => up(config, *start_check, &settings, cli.realtime_args()),
-        Command::Gateway { config, start_check } => {
+        Command::Up { config, start_check, allow_insecure_key } => {
+            up(config, *start_check, *allow_insecure_key, &settings, cli.realtime_args())
+        }
+        Command::Gateway { config, start_check, allow_insecure_key } => {
             let cfg = load(config)?;
             let stop = shutdown_flag()?;
             let opts = gateway::GatewayOptions { start_check: start_check.override_value(), ..Default::default() };
-            gateway::run(&cfg, &settings, opts, &stop)?;
+            gateway::run(&cfg, &settings, opts, key_policy(*allow_insecure_key), &stop)?;
             Ok(0)
         }
         Command::Follower { config } => {
@@ -180,7 +207,8 @@ fn main() -> ExitCode {
             tracing::info!(commands = ?ipc.command_counters(), spun_ms = ipc.spun_ns() / 1_000_000, "driver stopped");
             Ok(0)
         }
-        Command::CheckConfig { config } => check_config(config).map(|()| 0),
+        Command::CheckConfig { config, allow_insecure_key } => check_config(config, *allow_insecure_key).map(|()| 0),
+        Command::Keygen { out, force } => keygen(out, *force).map(|()| 0),
         Command::Status { watch } => status(&settings, *watch).map(|()| 0),
         Command::Sim(cmd) => robot_runtime::sim::run(cmd.clone()).map(|()| 0),
     })();

@@ -32,8 +32,21 @@ use shared_types::wire::{AuthKey, HEADER_LEN, ReplayGuard, SenderId, SequenceCou
 
 const KEY: [u8; 32] = [0x5a; 32];
 
+/// A fresh state folder for one gateway (its replay guard).
+fn state_dir(tag: &str) -> std::path::PathBuf {
+    static N: AtomicU32 = AtomicU32::new(0);
+    let d = std::env::temp_dir().join(format!("dtn-gw-state-{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed)));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn unix_ms() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_millis() as u64
+}
+
 fn cfg(max_clients: u32) -> RobotConfig {
     let mut c = RobotConfig::from_toml_str(profiles::ROBOT_UGV_ODRIVE, "ugv-odrive.toml").unwrap();
+    c.network.state_dir = state_dir("cfg");
     c.network.max_clients = max_clients;
     c.network.status_rate_hz = 20.0;
     // The simulated robot's odometry starts at the plan frame's origin: check starts against it.
@@ -158,6 +171,8 @@ impl Drop for Robot {
     }
 }
 
+static NEXT_SENDER: AtomicU32 = AtomicU32::new(0);
+
 /// A minimal synchronous planner client.
 struct Client {
     stream: TcpStream,
@@ -167,13 +182,26 @@ struct Client {
 }
 
 impl Client {
+    /// Connects and authenticates with a ping (the gateway streams status only then).
     fn connect(addr: SocketAddr, key: &[u8]) -> Self {
+        let mut c = Self::connect_raw(addr, key);
+        c.send(&PlannerMessage::Ping(Ping { nonce: 1 }));
+        match c.next_reply() {
+            RobotMessage::Pong(_) => c,
+            other => panic!("expected a pong, got {other:?}"),
+        }
+    }
+
+    /// Connects without authenticating.
+    fn connect_raw(addr: SocketAddr, key: &[u8]) -> Self {
         let stream = TcpStream::connect(addr).unwrap();
         stream.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
         Self {
             stream,
             key: AuthKey::new(key).unwrap(),
-            seq: SequenceCounter::starting_now(SenderId(42)),
+            // Each client its own sender id: two connections of one sender would interleave
+            // their numbers (the replay guard is per sender, shared by every connection).
+            seq: SequenceCounter::starting_now(SenderId(42 + NEXT_SENDER.fetch_add(1, Ordering::Relaxed))),
             guard: ReplayGuard::new(),
         }
     }
@@ -234,7 +262,7 @@ fn straight_plan(id: u32, robot: &str, start: (f64, f64), length_m: f64, speed_m
     Plan {
         plan_id: PlanId(id),
         robot: RobotName::try_from(robot).unwrap(),
-        created_unix_ms: 1,
+        created_unix_ms: unix_ms(),
         frame: frame(),
         start: PoseMm::from_metres(start.0, start.1, 0.0).unwrap(),
         waypoints,
@@ -260,7 +288,7 @@ fn raw_plan_frame(c: &mut Client, deltas: Vec<[i32; 3]>) -> Vec<u8> {
     let body = postcard::to_allocvec(&RawPlan {
         plan_id: 9,
         robot: "ugv-odrive".into(),
-        created_unix_ms: 1,
+        created_unix_ms: unix_ms(),
         frame: frame(),
         start: PoseMm::default(),
         deltas,
@@ -289,7 +317,7 @@ fn bad_plans_are_refused_and_the_robot_never_moves() {
     assert!(matches!(c.next_reply(), RobotMessage::Pong(p) if p.nonce == 77));
 
     // Bad tag: the wrong key.
-    let mut wrong = Client::connect(robot.addr(), &[0x11; 32]);
+    let mut wrong = Client::connect_raw(robot.addr(), &[0x11; 32]);
     wrong.key = AuthKey::new([0x11; 32]).unwrap();
     wrong.send(&PlannerMessage::Plan(straight_plan(1, "ugv-odrive", (0.0, 0.0), 1.0, 300)));
     wrong.key = AuthKey::new(KEY).unwrap();
@@ -319,7 +347,16 @@ fn bad_plans_are_refused_and_the_robot_never_moves() {
     // Out-of-bounds waypoint (beyond ±1000 m) and too many waypoints, built by hand.
     let f = raw_plan_frame(&mut c, vec![[20, 0, 0], [1_000_000, 0, 0]]);
     c.send_raw(&f);
-    assert_eq!(refused(c.result()), RefusalReason::OutOfBounds);
+    assert_eq!(
+        refused(c.result()),
+        RefusalReason::FieldOutOfRange {
+            field: shared_types::robot_to_planner::PlanField::WaypointX,
+            index: Some(1),
+            value: 1_000_020,
+            min: -1_000_000,
+            max: 1_000_000
+        }
+    );
     let f = raw_plan_frame(&mut c, vec![[1, 0, 0]; 4097]);
     c.send_raw(&f);
     assert_eq!(refused(c.result()), RefusalReason::TooManyWaypoints { max: 4096, actual: 4097 });
@@ -333,7 +370,7 @@ fn bad_plans_are_refused_and_the_robot_never_moves() {
     let mut header = raw_plan_frame(&mut c, vec![[1, 0, 0]])[..HEADER_LEN].to_vec();
     header[16] = 0xff;
     header[17] = 0xff;
-    let mut o = Client::connect(robot.addr(), &KEY);
+    let mut o = Client::connect_raw(robot.addr(), &KEY);
     o.send_raw(&header);
     assert!(matches!(refused(o.result()), RefusalReason::Oversize { .. }));
     assert!(o.read().is_none(), "closed after an oversize header");
@@ -380,36 +417,40 @@ fn good_plan_is_accepted_tracked_and_reported() {
 #[test]
 fn connection_limit_and_stalled_clients_do_not_block_others() {
     let cfg = cfg(2);
-    // Generous: the stalled client must still hold its slot when the third connection arrives,
-    // however slow the machine is between those steps (a 300 ms timeout raced on a loaded CI).
-    let opts = GatewayOptions { frame_timeout: Duration::from_secs(3), ..GatewayOptions::default() };
+    let opts = GatewayOptions { auth_timeout: Duration::from_secs(3), ..GatewayOptions::default() };
     let robot = Robot::start("limits", &cfg, opts);
-    // Robot::start's own client is gone; wait until the gateway has freed its slot (it notices
-    // the close on its own time), so that two slots are free. A stalled client: half a header.
+    // Robot::start's own client is gone; wait until the gateway has freed its slot.
     let counters = robot.gateway.as_ref().unwrap().counters();
     let deadline = Instant::now() + Duration::from_secs(30);
-    while counters.open_connections.load(Ordering::Relaxed) > 0 {
+    while counters.authenticated_connections.load(Ordering::Relaxed) > 0 {
         assert!(Instant::now() < deadline, "Robot::start's client never released its slot");
         std::thread::sleep(Duration::from_millis(10));
     }
+    // A stalled client (half a header) holds no authenticated slot.
     let mut stalled = TcpStream::connect(robot.addr()).unwrap();
     stalled.write_all(b"DT\x01").unwrap();
-    let mut ok = Client::connect(robot.addr(), &KEY);
-    std::thread::sleep(Duration::from_millis(100));
-    // A third connection is refused (closed at once).
-    let mut third = TcpStream::connect(robot.addr()).unwrap();
-    third.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
-    let mut b = [0u8; 1];
-    assert_eq!(third.read(&mut b).unwrap_or(0), 0, "third connection closed");
+    let mut a = Client::connect(robot.addr(), &KEY);
+    let _b = Client::connect(robot.addr(), &KEY);
+    // A third planner with the key is refused, by name, and closed.
+    let mut third = Client::connect_raw(robot.addr(), &KEY);
+    third.send(&PlannerMessage::Ping(Ping { nonce: 3 }));
+    assert_eq!(refused(third.result()), RefusalReason::TooManyClients { max: 2 });
+    assert!(third.read().is_none(), "closed after the refusal");
     // The good client is served while the other one stalls.
-    ok.send(&PlannerMessage::Ping(Ping { nonce: 5 }));
-    assert!(matches!(ok.next_reply(), RobotMessage::Pong(p) if p.nonce == 5));
-    // The stalled one is cut off after frame_timeout.
+    a.send(&PlannerMessage::Ping(Ping { nonce: 5 }));
+    assert!(matches!(a.next_reply(), RobotMessage::Pong(p) if p.nonce == 5));
+    // The stalled one is cut off: it never authenticated.
     stalled.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
     let mut sink = Vec::new();
     let _ = stalled.read_to_end(&mut sink);
-    // Its slot is free again.
-    std::thread::sleep(Duration::from_millis(100));
+    assert!(counters.auth_timeouts.load(Ordering::Relaxed) >= 1);
+    // A slot frees when a planner leaves.
+    drop(a);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while counters.authenticated_connections.load(Ordering::Relaxed) > 1 {
+        assert!(Instant::now() < deadline, "the slot was never released");
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let mut again = Client::connect(robot.addr(), &KEY);
     again.send(&PlannerMessage::Ping(Ping { nonce: 6 }));
     assert!(matches!(again.next_reply(), RobotMessage::Pong(p) if p.nonce == 6));
@@ -474,4 +515,183 @@ fn driver_fault_ends_the_plan_and_it_is_not_resumed() {
         assert!(!(st.plan_id == Some(PlanId(22)) && matches!(st.state, FollowState::Aborted | FollowState::Fault)), "{st:?}");
         assert!(Instant::now() < deadline, "the new plan never reached: {st:?}");
     }
+}
+
+/// A plan frame recorded while the robot ran is refused after a restart of the gateway (the
+/// replay guard is on disk), and the robot does not move.
+#[test]
+fn a_recorded_plan_is_refused_after_a_restart() {
+    let cfg = cfg(4);
+    let robot = Robot::start("restart1", &cfg, GatewayOptions::default());
+    let mut c = Client::connect(robot.addr(), &KEY);
+    let recorded = c.send(&PlannerMessage::Plan(straight_plan(31, "ugv-odrive", (0.0, 0.0), 0.3, 300)));
+    assert_eq!(c.result(), AckResult::Accepted);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while c.next_status().state != FollowState::Reached {
+        assert!(Instant::now() < deadline, "never reached");
+    }
+    drop(c);
+    drop(robot);
+    // The same state folder, a new gateway, follower and driver.
+    let robot = Robot::start("restart2", &cfg, GatewayOptions::default());
+    let mut attacker = Client::connect_raw(robot.addr(), &KEY);
+    attacker.send_raw(&recorded);
+    assert!(matches!(refused(attacker.result()), RefusalReason::Replay { .. }));
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(!robot.driver.any_nonzero(), "a replayed plan moved the robot after a restart");
+    let counters = robot.gateway.as_ref().unwrap().counters();
+    assert_eq!(counters.plans.load(Ordering::Relaxed), 0);
+    println!("ATTACK-FIGURE replay_after_gateway_restart accepted=0 refused=1");
+}
+
+/// Age and sequence bounds: a validly signed plan from 10 minutes ago or from the future is
+/// refused with a synchronized clock; a frame numbered u64::MAX is refused without locking its
+/// sender out.
+#[test]
+fn stale_plans_and_runaway_sequence_numbers_are_refused_without_locking_out() {
+    let cfg = cfg(4);
+    let robot = Robot::start("fresh", &cfg, GatewayOptions::default());
+    let mut c = Client::connect(robot.addr(), &KEY);
+    let mut old = straight_plan(41, "ugv-odrive", (0.0, 0.0), 0.3, 300);
+    old.created_unix_ms = unix_ms() - 600_000;
+    c.send(&PlannerMessage::Plan(old));
+    assert!(matches!(refused(c.result()), RefusalReason::PlanNotFresh { max_age_ms: 30_000, .. }));
+    let mut future = straight_plan(42, "ugv-odrive", (0.0, 0.0), 0.3, 300);
+    future.created_unix_ms = 4_102_444_800_000; // 2100
+    c.send(&PlannerMessage::Plan(future));
+    assert!(matches!(refused(c.result()), RefusalReason::PlanNotFresh { .. }));
+    // One signed frame numbered u64::MAX from this client's sender.
+    let sender = c.seq.sender();
+    let body = postcard::to_allocvec(&Ping { nonce: 9 }).unwrap();
+    let f = encode_frame(shared_types::planner_to_robot::KIND_PING, sender, u64::MAX, &body, &c.key).unwrap();
+    c.send_raw(&f);
+    assert!(matches!(refused(c.result()), RefusalReason::SequenceAhead { got: u64::MAX, .. }));
+    // The sender goes on.
+    c.send(&PlannerMessage::Ping(Ping { nonce: 10 }));
+    assert!(matches!(c.next_reply(), RobotMessage::Pong(p) if p.nonce == 10));
+    assert!(!robot.driver.any_nonzero());
+}
+
+/// Resource attacks without the key: 500 idle connections, a slow sender and a flood of
+/// bad frames at once; a planner with the key still pings, and the robot never moves.
+#[test]
+fn peers_without_the_key_cannot_starve_the_planner() {
+    let cfg = cfg(4);
+    let robot = Robot::start("starve", &cfg, GatewayOptions::default());
+    let addr = robot.addr();
+    let stop = Arc::new(AtomicBool::new(false));
+    let frames_tried = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    // 500 connections that send nothing.
+    let idle: Vec<TcpStream> = (0..500).filter_map(|_| TcpStream::connect(addr).ok()).collect();
+    // A slow sender: one byte of a header every 500 ms, reconnecting when cut off.
+    let slow = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            while !stop.load(Ordering::Relaxed) {
+                let Ok(mut s) = TcpStream::connect(addr) else { continue };
+                for b in b"DT\x01\x01" {
+                    if stop.load(Ordering::Relaxed) || s.write_all(&[*b]).is_err() {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(500));
+                }
+            }
+        })
+    };
+    // A flood: new connections sending frames with a wrong key and garbage, as fast as it can.
+    let flood = {
+        let (stop, tried) = (stop.clone(), frames_tried.clone());
+        std::thread::spawn(move || {
+            let wrong = AuthKey::new([0x33; 32]).unwrap();
+            let mut seq = SequenceCounter::new(SenderId(7), 1);
+            let mut i = 0u64;
+            while !stop.load(Ordering::Relaxed) && i < 200_000 {
+                let Ok(mut s) = TcpStream::connect(addr) else { continue };
+                for _ in 0..20 {
+                    let f = PlannerMessage::Ping(Ping { nonce: i }).encode(&mut seq, &wrong).unwrap();
+                    if s.write_all(&f).is_err() {
+                        break;
+                    }
+                    i += 1;
+                }
+                tried.fetch_add(20, Ordering::Relaxed);
+            }
+        })
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    let mut worst = Duration::ZERO;
+    for n in 0..10u64 {
+        let t0 = Instant::now();
+        let mut c = Client::connect(addr, &KEY);
+        c.send(&PlannerMessage::Ping(Ping { nonce: 100 + n }));
+        assert!(matches!(c.next_reply(), RobotMessage::Pong(p) if p.nonce == 100 + n));
+        worst = worst.max(t0.elapsed());
+    }
+    stop.store(true, Ordering::Relaxed);
+    let _ = (slow.join(), flood.join());
+    drop(idle);
+    let counters = robot.gateway.as_ref().unwrap().counters();
+    println!(
+        "ATTACK-FIGURE starvation: planner connect+ping ok 10/10, worst {:.1} ms, under 500 idle connections, a slow sender and {} flooded frames; displaced {}, auth timeouts {}, log lines suppressed {}",
+        worst.as_secs_f64() * 1e3,
+        frames_tried.load(Ordering::Relaxed),
+        counters.displaced_connections.load(Ordering::Relaxed),
+        counters.auth_timeouts.load(Ordering::Relaxed),
+        counters.log_suppressed.load(Ordering::Relaxed),
+    );
+    assert!(counters.displaced_connections.load(Ordering::Relaxed) > 0, "the idle connections were displaced");
+    assert_eq!(counters.plans.load(Ordering::Relaxed), 0);
+    assert!(!robot.driver.any_nonzero());
+}
+
+/// A seeded mutation run over the live gateway: signed frames with bytes flipped, truncated,
+/// extended, re-signed with random bodies, split across writes. No panic, no accepted plan,
+/// no movement; a valid ping is answered afterwards.
+#[test]
+fn mutated_frames_over_many_connections_never_move_the_robot() {
+    use rand::{Rng, SeedableRng};
+    let cfg = cfg(4);
+    let robot = Robot::start("mutate", &cfg, GatewayOptions { auth_timeout: Duration::from_millis(500), ..GatewayOptions::default() });
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0xD7_16);
+    let key = AuthKey::new(KEY).unwrap();
+    let mut seq = SequenceCounter::starting_now(SenderId(900));
+    let mut frames = 0u64;
+    for _conn in 0..300 {
+        let Ok(mut s) = TcpStream::connect(robot.addr()) else { continue };
+        s.set_read_timeout(Some(Duration::from_millis(5))).unwrap();
+        for _ in 0..10 {
+            // A far-start plan: even if a mutation kept it valid, it would be refused.
+            let plan = straight_plan(rng.random(), "ugv-odrive", (50.0, 0.0), 0.2, 300);
+            let mut f = PlannerMessage::Plan(plan).encode(&mut seq, &key).unwrap();
+            match rng.random_range(0..5) {
+                0 => {
+                    let i = rng.random_range(0..f.len());
+                    f[i] ^= 1 << rng.random_range(0..8);
+                }
+                1 => f.truncate(rng.random_range(0..f.len())),
+                2 => f.extend((0..rng.random_range(1..64)).map(|_| rng.random::<u8>())),
+                3 => {
+                    let body: Vec<u8> = (0..rng.random_range(0..200)).map(|_| rng.random::<u8>()).collect();
+                    f = encode_frame(rng.random_range(0..8), SenderId(900), seq.take(), &body, &key).unwrap();
+                }
+                _ => {
+                    let i = rng.random_range(HEADER_LEN..f.len());
+                    f[i] = rng.random();
+                }
+            }
+            frames += 1;
+            if s.write_all(&f).is_err() {
+                break;
+            }
+            let mut sink = [0u8; 512];
+            let _ = s.read(&mut sink);
+        }
+    }
+    let mut c = Client::connect(robot.addr(), &KEY);
+    c.send(&PlannerMessage::Ping(Ping { nonce: 1234 }));
+    assert!(matches!(c.next_reply(), RobotMessage::Pong(p) if p.nonce == 1234));
+    let counters = robot.gateway.as_ref().unwrap().counters();
+    assert_eq!(counters.plans.load(Ordering::Relaxed), 0);
+    assert!(!robot.driver.any_nonzero());
+    println!("ATTACK-FIGURE mutation: {frames} mutated frames over 300 connections, accepted plans 0, the robot never moved");
 }

@@ -52,6 +52,7 @@ fn unit_keeps_the_runtime_contract() {
         "KillMode=mixed",
         "StandardError=journal",
         "PrivateTmp=no",
+        "StateDirectory=dreamtonav",
     ] {
         assert!(UNIT.lines().any(|l| l.trim() == line), "missing {line}");
     }
@@ -64,10 +65,18 @@ fn unit_keeps_the_runtime_contract() {
 fn check_config_accepts_good_files_and_names_the_bad_field() {
     let dir = std::env::temp_dir().join(format!("dtn-cc-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("robot.key"), "00112233445566778899aabbccddeeff\n").unwrap();
+    hw_config::key::write_key_file(&dir.join("robot.key"), "00112233445566778899aabbccddeeff").unwrap();
     let good = hw_config::profiles::ROBOT_UGV_ODRIVE
         .lines()
-        .map(|l| if l.starts_with("key_file") { "key_file = \"robot.key\"".to_string() } else { l.to_string() })
+        .map(|l| {
+            if l.starts_with("key_file") {
+                "key_file = \"robot.key\"".to_string()
+            } else if l.starts_with("state_dir") {
+                "state_dir = \"state\"".to_string()
+            } else {
+                l.to_string()
+            }
+        })
         .collect::<Vec<_>>()
         .join("\n");
     std::fs::write(dir.join("good.toml"), &good).unwrap();

@@ -66,7 +66,7 @@ fn pids_of(root: &str) -> Vec<u32> {
 fn children_exit_when_the_supervisor_is_killed() {
     let dir = std::env::temp_dir().join(format!("dtn-orphan-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("robot.key"), "00112233445566778899aabbccddeeff").unwrap();
+    hw_config::key::write_key_file(&dir.join("robot.key"), "00112233445566778899aabbccddeeff").unwrap();
     let robot = loopback_go1_file(&dir, "robot.key");
     let s = IpcSettings::unique_for_test("orphan");
     let mut up = Command::new(BIN)
@@ -104,6 +104,7 @@ fn loopback_go1_file(dir: &std::path::Path, key_file: &str) -> std::path::PathBu
             Some("robot_addr") => format!("robot_addr = \"127.0.0.1:{b}\""),
             Some("listen") => format!("listen = \"127.0.0.1:{tcp}\""),
             Some("key_file") => format!("key_file = \"{key_file}\""),
+            Some("state_dir") => "state_dir = \"state\"".to_string(),
             _ => l.to_string(),
         })
         .collect::<Vec<_>>()

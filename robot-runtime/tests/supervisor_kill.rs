@@ -44,7 +44,7 @@ impl Drop for Killer {
 }
 
 fn write_robot(dir: &Path, sim: u16, local: u16, listen: u16) -> PathBuf {
-    std::fs::write(dir.join("robot.key"), KEY_HEX).unwrap();
+    hw_config::key::write_key_file(&dir.join("robot.key"), KEY_HEX).unwrap();
     let text = go1_loopback::go1_loopback_text(sim, local, listen);
     let p = dir.join("go1.toml");
     std::fs::write(&p, text).unwrap();
@@ -100,7 +100,7 @@ fn plan() -> Plan {
     Plan {
         plan_id: PlanId(31),
         robot: RobotName::try_from("go1").unwrap(),
-        created_unix_ms: 1,
+        created_unix_ms: std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_millis() as u64,
         frame: PlanFrame { kind: PlanFrameKind::GroundUnderFirstCamera, camera_height_mm: 1000, camera_pitch_mrad: 0, camera_roll_mrad: 0 },
         start: PoseMm::default(),
         waypoints,

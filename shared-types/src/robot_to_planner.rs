@@ -103,6 +103,107 @@ pub enum RefusalReason {
     TooManySenders,
     /// The robot could not hand the plan on (internal IPC failure).
     Internal,
+    // Variants below were added after the first release of protocol version 1; they are
+    // appended so that every earlier encoding keeps its bytes (postcard numbers variants).
+    /// The sequence number is above the highest the robot accepts now (the sender's clock is
+    /// ahead of the robot's, or its counter is corrupt); nothing was recorded.
+    SequenceAhead {
+        /// Received.
+        got: u64,
+        /// The ceiling.
+        max: u64,
+    },
+    /// The plan was created too long ago, or in the future, by the robot's clock.
+    PlanNotFresh {
+        /// The plan's `created_unix_ms`.
+        created_unix_ms: u64,
+        /// The robot's clock when the plan arrived.
+        robot_unix_ms: u64,
+        /// The allowed difference either way (`network.max_plan_age_s`), ms.
+        max_age_ms: u64,
+    },
+    /// A value of the plan outside its bounds, naming the field (in the field's wire unit:
+    /// mm, mrad or mm/s).
+    FieldOutOfRange {
+        /// The field.
+        field: PlanField,
+        /// The waypoint's index, for a waypoint's field.
+        index: Option<u32>,
+        /// The value received.
+        value: i64,
+        /// The smallest value allowed.
+        min: i64,
+        /// The largest value allowed.
+        max: i64,
+    },
+    /// The robot already serves `network.max_clients` authenticated planners.
+    TooManyClients {
+        /// The limit.
+        max: u32,
+    },
+}
+
+/// A field of a `Plan`, as a [`RefusalReason::FieldOutOfRange`] names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PlanField {
+    /// `start.x`, mm.
+    StartX,
+    /// `start.y`, mm.
+    StartY,
+    /// `start.yaw`, mrad.
+    StartYaw,
+    /// `frame.camera_pitch`, mrad.
+    CameraPitch,
+    /// `frame.camera_roll`, mrad.
+    CameraRoll,
+    /// `max_speed`, mm/s.
+    MaxSpeed,
+    /// `goal_tolerance`, mm.
+    GoalTolerance,
+    /// `waypoints[i].x`, mm.
+    WaypointX,
+    /// `waypoints[i].y`, mm.
+    WaypointY,
+    /// `waypoints[i].speed_cap`, mm/s.
+    WaypointSpeedCap,
+    /// Another field.
+    Other,
+}
+
+impl PlanField {
+    /// The field a validation error's path names.
+    pub fn from_path(path: &FieldPath) -> Self {
+        match (path.name, path.component) {
+            ("start.x", _) => Self::StartX,
+            ("start.y", _) => Self::StartY,
+            ("start.yaw", _) => Self::StartYaw,
+            ("frame.camera_pitch", _) => Self::CameraPitch,
+            ("frame.camera_roll", _) => Self::CameraRoll,
+            ("max_speed", _) => Self::MaxSpeed,
+            ("goal_tolerance", _) => Self::GoalTolerance,
+            ("waypoints", Some("x")) | ("waypoint.x", _) => Self::WaypointX,
+            ("waypoints", Some("y")) | ("waypoint.y", _) => Self::WaypointY,
+            ("waypoints", Some("speed_cap")) | ("waypoint.speed_cap", _) => Self::WaypointSpeedCap,
+            _ => Self::Other,
+        }
+    }
+
+    /// The field's name and unit, for messages.
+    pub fn name_and_unit(self) -> (&'static str, &'static str) {
+        match self {
+            Self::StartX => ("start.x", "mm"),
+            Self::StartY => ("start.y", "mm"),
+            Self::StartYaw => ("start.yaw", "mrad"),
+            Self::CameraPitch => ("frame.camera_pitch", "mrad"),
+            Self::CameraRoll => ("frame.camera_roll", "mrad"),
+            Self::MaxSpeed => ("max_speed", "mm/s"),
+            Self::GoalTolerance => ("goal_tolerance", "mm"),
+            Self::WaypointX => ("waypoints.x", "mm"),
+            Self::WaypointY => ("waypoints.y", "mm"),
+            Self::WaypointSpeedCap => ("waypoints.speed_cap", "mm/s"),
+            Self::Other => ("a field", ""),
+        }
+    }
 }
 
 impl From<&FrameError> for RefusalReason {
@@ -119,6 +220,7 @@ impl From<&FrameError> for RefusalReason {
                 Self::UnknownKind { kind }
             }
             FrameError::TooManySenders { .. } => Self::TooManySenders,
+            FrameError::SequenceAhead { got, max, .. } => Self::SequenceAhead { got, max },
             FrameError::TooShort { .. }
             | FrameError::BadMagic { .. }
             | FrameError::Truncated { .. }
@@ -138,17 +240,27 @@ impl From<&ValidationError> for RefusalReason {
                 actual: u32::try_from(actual).unwrap_or(u32::MAX),
             },
             ValidationError::NoWaypoints => Self::NoWaypoints,
-            ValidationError::SpeedOutOfBounds { value_mm_s, max_mm_s, .. } => Self::SpeedAboveLimit {
-                limit_mm_s: u32::try_from(max_mm_s).unwrap_or(u32::MAX),
-                requested_mm_s: u32::try_from(value_mm_s.max(0)).unwrap_or(u32::MAX),
-            },
-            ValidationError::CoordinateOutOfBounds { .. }
-            | ValidationError::AngleOutOfRange { .. }
-            | ValidationError::ToleranceOutOfBounds { .. }
-            | ValidationError::NonFinite { .. }
-            | ValidationError::OutOfRange { .. } => Self::OutOfBounds,
+            ValidationError::SpeedOutOfBounds { field, value_mm_s, max_mm_s } => {
+                Self::out_of_range(&field, value_mm_s, 1, max_mm_s)
+            }
+            ValidationError::CoordinateOutOfBounds { field, value_mm, limit_mm } => {
+                Self::out_of_range(&field, value_mm, -limit_mm, limit_mm)
+            }
+            ValidationError::AngleOutOfRange { field, value_mrad, limit_mrad } => {
+                Self::out_of_range(&field, value_mrad, -limit_mrad, limit_mrad)
+            }
+            ValidationError::ToleranceOutOfBounds { value_mm, min_mm, max_mm } => {
+                Self::out_of_range(&FieldPath::field("goal_tolerance"), value_mm, min_mm, max_mm)
+            }
+            ValidationError::NonFinite { .. } | ValidationError::OutOfRange { .. } => Self::OutOfBounds,
             ValidationError::RobotName(_) => Self::Malformed,
         }
+    }
+}
+
+impl RefusalReason {
+    fn out_of_range(field: &FieldPath, value: i64, min: i64, max: i64) -> Self {
+        Self::FieldOutOfRange { field: PlanField::from_path(field), index: field.index, value, min, max }
     }
 }
 
@@ -180,6 +292,27 @@ impl core::fmt::Display for RefusalReason {
             Self::UnknownPlan { plan_id } => write!(f, "{plan_id} is not the active plan"),
             Self::TooManySenders => f.write_str("robot tracks too many senders"),
             Self::Internal => f.write_str("robot-internal failure handing the plan on"),
+            Self::SequenceAhead { got, max } => write!(
+                f,
+                "sequence {got} is above the highest the robot accepts now ({max}): the planner's clock is ahead of the robot's, or its counter is corrupt"
+            ),
+            Self::PlanNotFresh { created_unix_ms, robot_unix_ms, max_age_ms } => {
+                let ahead = i128::from(*created_unix_ms) - i128::from(*robot_unix_ms);
+                if ahead > 0 {
+                    write!(f, "plan created {ahead} ms in the future by the robot's clock (at most {max_age_ms} ms allowed): check both clocks")
+                } else {
+                    write!(f, "plan created {} ms ago by the robot's clock, at most {max_age_ms} ms allowed: a recorded plan, or a clock off", -ahead)
+                }
+            }
+            Self::FieldOutOfRange { field, index, value, min, max } => {
+                let (name, unit) = field.name_and_unit();
+                match (index, name.split_once('.')) {
+                    (Some(i), Some((list, comp))) => write!(f, "{list}[{i}].{comp}")?,
+                    _ => f.write_str(name)?,
+                }
+                write!(f, " = {value} {unit} is outside {min}..={max} {unit}")
+            }
+            Self::TooManyClients { max } => write!(f, "the robot already serves {max} planners (network.max_clients)"),
         }
     }
 }

@@ -8,7 +8,7 @@ mod common;
 
 use shared_types::names::PlanId;
 use shared_types::planner_to_robot::{Cancel, Ping, PlannerMessage, Stop};
-use shared_types::robot_to_planner::{Ack, AckResult, Pong, RefusalReason, RobotMessage};
+use shared_types::robot_to_planner::{Ack, AckResult, PlanField, Pong, RefusalReason, RobotMessage};
 use shared_types::wire::{ReplayGuard, HEADER_LEN, TAG_LEN};
 
 fn hex(bytes: &[u8]) -> String {
@@ -102,6 +102,24 @@ fn ack_status_pong_golden() {
     // seq 06 | None 00 | Refused 01 | variant StartTooFar = 10 (0x0a) | 1200=b009 | 500=f403
     assert_eq!(split(&f, 0x81).0, "0600010ab009f403");
     decodes_back_robot(&f, &refused);
+
+    // A variant appended later in version 1 (its index pins the appended order).
+    let field = RobotMessage::Ack(Ack {
+        acked_seq: 6,
+        plan_id: None,
+        result: AckResult::Refused(RefusalReason::FieldOutOfRange {
+            field: PlanField::WaypointSpeedCap,
+            index: Some(1),
+            value: 0,
+            min: 1,
+            max: 10_000,
+        }),
+    });
+    let f = robot_frame(&field);
+    // seq 06 | None 00 | Refused 01 | variant FieldOutOfRange = 19 (0x13) | WaypointSpeedCap 09 |
+    // Some 01, 01 | zigzag 0 = 00, 1 = 02, 10000 = a09c01
+    assert_eq!(split(&f, 0x81).0, "060001130901010002a09c01");
+    decodes_back_robot(&f, &field);
 
     let status = RobotMessage::Status(common::status());
     let f = robot_frame(&status);

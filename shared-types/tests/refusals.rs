@@ -6,7 +6,7 @@ mod common;
 use std::num::NonZeroU16;
 
 use shared_types::planner_to_robot::{Ping, PlannerMessage, PoseMm, Waypoint, MAX_WAYPOINTS};
-use shared_types::robot_to_planner::{RefusalReason, RobotMessage};
+use shared_types::robot_to_planner::{PlanField, RefusalReason, RobotMessage};
 use shared_types::wire::{
     encode_frame, AuthKey, FieldPath, FrameError, ReplayGuard, SenderId, ValidationError, HEADER_LEN,
     MAX_FRAME_LEN, TAG_LEN,
@@ -203,6 +203,30 @@ fn every_frame_error_maps_to_a_refusal_reason() {
     assert_eq!(
         RefusalReason::from(&FrameError::UnsupportedVersion { ours: 1, theirs: 3 }),
         RefusalReason::UnsupportedVersion { ours: 1, theirs: 3 }
+    );
+    assert_eq!(
+        RefusalReason::from(&FrameError::SequenceAhead { sender: 1, got: u64::MAX, max: 9 }),
+        RefusalReason::SequenceAhead { got: u64::MAX, max: 9 }
+    );
+}
+
+#[test]
+fn out_of_range_values_are_refused_naming_the_field() {
+    // A zero speed is outside 1..=10000 (not "above the limit"), and the refusal names the field.
+    let zero = ValidationError::SpeedOutOfBounds { field: FieldPath::field("max_speed"), value_mm_s: 0, max_mm_s: 10_000 };
+    let r = RefusalReason::from(&zero);
+    assert_eq!(r, RefusalReason::FieldOutOfRange { field: PlanField::MaxSpeed, index: None, value: 0, min: 1, max: 10_000 });
+    assert_eq!(r.to_string(), "max_speed = 0 mm/s is outside 1..=10000 mm/s");
+    let far = ValidationError::CoordinateOutOfBounds {
+        field: FieldPath::element("waypoints", 12, "x"),
+        value_mm: 1_000_001,
+        limit_mm: 1_000_000,
+    };
+    assert_eq!(RefusalReason::from(&far).to_string(), "waypoints[12].x = 1000001 mm is outside -1000000..=1000000 mm");
+    let tol = ValidationError::ToleranceOutOfBounds { value_mm: 0, min_mm: 1, max_mm: 5000 };
+    assert_eq!(
+        RefusalReason::from(&tol),
+        RefusalReason::FieldOutOfRange { field: PlanField::GoalTolerance, index: None, value: 0, min: 1, max: 5000 }
     );
 }
 

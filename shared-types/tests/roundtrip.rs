@@ -91,6 +91,16 @@ fn refusal() -> impl Strategy<Value = RefusalReason> {
         (any::<u32>(), any::<u32>()).prop_map(|(d, m)| RefusalReason::StartTooFar { distance_mm: d, max_mm: m }),
         any::<u32>().prop_map(|f| RefusalReason::NotReady { faults: Faults(f) }),
         Just(RefusalReason::WrongRobot),
+        (any::<u64>(), any::<u64>()).prop_map(|(got, max)| RefusalReason::SequenceAhead { got, max }),
+        (any::<u64>(), any::<u64>(), any::<u64>()).prop_map(|(c, r, m)| RefusalReason::PlanNotFresh {
+            created_unix_ms: c,
+            robot_unix_ms: r,
+            max_age_ms: m,
+        }),
+        (any::<Option<u32>>(), any::<i64>(), any::<i64>(), any::<i64>()).prop_map(|(index, value, min, max)| {
+            RefusalReason::FieldOutOfRange { field: shared_types::robot_to_planner::PlanField::WaypointSpeedCap, index, value, min, max }
+        }),
+        any::<u32>().prop_map(|max| RefusalReason::TooManyClients { max }),
     ]
 }
 
@@ -98,7 +108,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(0xD7E4), ..ProptestConfig::default() })]
 
     #[test]
-    fn planner_messages_round_trip(p in plan(), nonce in any::<u64>(), id in any::<u32>(), seq in 1u64..u64::MAX / 2) {
+    fn planner_messages_round_trip(p in plan(), nonce in any::<u64>(), id in any::<u32>(), seq in 1u64..=shared_types::wire::MAX_SEQUENCE) {
         let key = common::key();
         for m in [
             PlannerMessage::Plan(p.clone()),

@@ -572,6 +572,44 @@ fn case_gateway_refuses_unauthenticated_replayed_and_forged_plans() {
     assert!(displacement(&truth, t0, t1) < 0.002, "the robot moved");
 }
 
+/// The recorded plan after a restart: kill -9 of the gateway (the supervisor restarts it), then
+/// a restart of the whole runtime; each time the replay is refused (the guard is on disk) and
+/// the robot stays where it is.
+#[test]
+#[ignore = "needs vcan0: runs inside hil_suite"]
+fn case_replay_refused_after_gateway_and_runtime_restarts() {
+    let mut rig = Rig::start("replay_restart", Base::Agilex);
+    let key = rig.key.clone();
+    let addr = rig.addr();
+    let seq0 = (unix_now() * 1e6) as u64;
+    let genuine = plan(Base::Agilex, 71, &path_points(0.3, 0.0, 0.0), 0.3);
+    let recorded = plan_frame(&genuine, &key, 9, seq0);
+    let mut watch = rig.link();
+    let ack = raw_request(&addr, &recorded, &key);
+    assert_eq!(ack.result, AckResult::Accepted, "{ack:?}");
+    rig.run_to_end(&mut watch, 71, Duration::from_secs(60));
+    drop(watch);
+    std::thread::sleep(Duration::from_millis(1500));
+    let t0 = unix_now();
+    let old = rig.pid("gateway").expect("gateway running");
+    kill(old, nix::sys::signal::Signal::SIGKILL);
+    let new = wait_until("the supervisor to restart the gateway", Duration::from_secs(30), || rig.pid("gateway").filter(|p| *p != old));
+    rig.wait_idle(Duration::from_secs(60));
+    let after_gateway = raw_request(&addr, &recorded, &key);
+    figure(rig.case, "replay after kill -9 of the gateway", format!("{:?} (gateway {old} -> {new})", after_gateway.result));
+    assert!(matches!(after_gateway.result, AckResult::Refused(RefusalReason::Replay { .. })), "{after_gateway:?}");
+    rig.restart_runtime();
+    let after_runtime = raw_request(&addr, &recorded, &key);
+    figure(rig.case, "replay after a restart of dtn-robot up", format!("{:?}", after_runtime.result));
+    assert!(matches!(after_runtime.result, AckResult::Refused(RefusalReason::Replay { .. })), "{after_runtime:?}");
+    std::thread::sleep(Duration::from_secs(1));
+    let t1 = unix_now();
+    let truth = rig.finish();
+    let moved = displacement(&truth, t0, t1);
+    figure(rig.case, "robot displacement across both replays (m)", format!("{moved:.4}"));
+    assert!(moved < 0.002, "the robot moved {moved:.4} m");
+}
+
 /// A child process killed when the case ends, however it ends.
 struct KillOnDrop(std::process::Child);
 

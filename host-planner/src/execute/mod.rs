@@ -33,7 +33,6 @@
 //!
 //! Both children are stopped (SIGTERM, then SIGKILL) whatever happens.
 
-use std::io::Read as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -227,6 +226,10 @@ fn loopback_text(original: &str, driver: &str, listen: &str, key_file: &Path) ->
     }
     e.set_str("network.listen", listen)?;
     e.set_str("network.key_file", &key_file.display().to_string())?;
+    // The run's own replay guard, beside its key.
+    if let Some(dir) = key_file.parent() {
+        e.set_str("network.state_dir", &dir.join("state").display().to_string())?;
+    }
     Ok(e.finish())
 }
 
@@ -273,9 +276,7 @@ impl Drop for Children {
 }
 
 fn random_key_hex() -> Result<String, ExecuteError> {
-    let mut b = [0u8; 32];
-    std::fs::File::open("/dev/urandom").and_then(|mut f| f.read_exact(&mut b)).map_err(io("reading /dev/urandom for the run's key"))?;
-    Ok(b.iter().map(|v| format!("{v:02x}")).collect())
+    hw_config::key::random_key_hex().map_err(io("reading /dev/urandom for the run's key"))
 }
 
 /// One true-pose row: (unix s, x, y, yaw).
@@ -308,7 +309,7 @@ pub fn execute_plan(plan: &Plan, robot_file: &Path, robot: &RobotConfig, out: &P
     let run = run.canonicalize().map_err(io(format!("resolving {}", run.display())))?;
     let original = std::fs::read_to_string(robot_file).map_err(io(format!("reading {}", robot_file.display())))?;
     let key_file = run.join("robot.key");
-    std::fs::write(&key_file, random_key_hex()? + "\n").map_err(io(format!("writing {}", key_file.display())))?;
+    hw_config::key::write_key_file(&key_file, &random_key_hex()?).map_err(io(format!("writing {}", key_file.display())))?;
     let listen = format!("127.0.0.1:{}", free_tcp_port()?);
     let (sim, driver, simulator) = match robot.kind {
         RobotKind::Quadruped => {

@@ -8,6 +8,13 @@
 //!
 //! Sequence numbers start at the Unix time in microseconds
 //! ([`SequenceCounter::starting_now`]), so a restarted planner is never taken for a replay.
+//! [`RobotLink::connect`] authenticates at once with a `Ping` (the robot streams status only to
+//! authenticated connections and closes a connection that sends nothing valid within its
+//! deadline). When the robot answers a frame with an authenticated `Replay` refusal whose last
+//! accepted number is at or above ours (this planner's clock was set back, or another process
+//! used the same sender id), the counter moves above it and the frame is sent once more; any
+//! other refusal is returned as [`LinkError::Refused`]. Plans are stamped with the time they are
+//! sent (`created_unix_ms`), which a robot with a synchronized clock checks against its own.
 //! Frames are read header-first with [`frame_len_from_header`] into a bounded buffer; a read
 //! timeout never splits a frame.
 //!
@@ -23,31 +30,17 @@ use std::time::{Duration, Instant};
 
 use shared_types::planner_to_robot::{Cancel, Ping, Plan, PlannerMessage, Stop};
 use shared_types::names::PlanId;
-use shared_types::robot_to_planner::{Ack, Pong, RobotMessage, Status};
+use shared_types::robot_to_planner::{Ack, AckResult, Pong, RefusalReason, RobotMessage, Status};
 use shared_types::wire::{
-    AuthKey, FrameError, HEADER_LEN, KeyError, MAX_FRAME_LEN, ReplayGuard, SenderId, SequenceCounter,
-    frame_len_from_header,
+    AuthKey, FrameError, HEADER_LEN, MAX_FRAME_LEN, ReplayGuard, SenderId, SequenceCounter, frame_len_from_header,
 };
 
 /// Why a link operation failed.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
-    /// The key file could not be read.
-    #[error("{}: cannot read the key file: {source}", path.display())]
-    KeyFile {
-        /// The file.
-        path: std::path::PathBuf,
-        /// The error.
-        source: std::io::Error,
-    },
-    /// The key file does not hold a hex key.
-    #[error("{}: not a valid key: {source}", path.display())]
-    Key {
-        /// The file.
-        path: std::path::PathBuf,
-        /// The error.
-        source: KeyError,
-    },
+    /// The key file was refused (unreadable, shared permissions, not a key, weak).
+    #[error(transparent)]
+    KeyFile(#[from] hw_config::key::KeyFileError),
     /// Connecting failed.
     #[error("cannot connect to the robot at {addr}: {source}")]
     Connect {
@@ -65,15 +58,35 @@ pub enum LinkError {
     /// Nothing arrived in time.
     #[error("no answer from the robot within {0:?}")]
     Timeout(Duration),
+    /// The robot refused the frame (its authenticated answer).
+    #[error("the robot refused: {0}")]
+    Refused(RefusalReason),
     /// A frame could not be encoded or the robot's frame could not be decoded.
     #[error("frame: {0}")]
     Frame(#[from] FrameError),
 }
 
-/// Reads a hex key file (whitespace ignored), as the robot's `network.key_file`.
+/// Reads a hex key file as the robot reads its `network.key_file`, with [`hw_config::key`]'s
+/// checks (regular file, mode 0600 or stricter, a strong key); see [`load_key_with`].
 pub fn load_key(path: &Path) -> Result<AuthKey, LinkError> {
-    let text = std::fs::read_to_string(path).map_err(|source| LinkError::KeyFile { path: path.to_path_buf(), source })?;
-    AuthKey::from_hex(&text).map_err(|source| LinkError::Key { path: path.to_path_buf(), source })
+    load_key_with(path, hw_config::key::KeyFilePolicy::default())
+}
+
+/// [`load_key`] with a policy; a tolerated permission problem is printed to stderr.
+pub fn load_key_with(path: &Path, policy: hw_config::key::KeyFilePolicy) -> Result<AuthKey, LinkError> {
+    let loaded = hw_config::key::load_key_file(path, policy)?;
+    if let Some(w) = &loaded.warning {
+        eprintln!("{w}");
+    }
+    Ok(loaded.key)
+}
+
+fn refusal(ack: &Ack) -> LinkError {
+    match ack.result {
+        AckResult::Refused(r) => LinkError::Refused(r),
+        // A ping is answered by a Pong, never accepted by an Ack: say what came.
+        AckResult::Accepted => LinkError::Refused(RefusalReason::Malformed),
+    }
 }
 
 /// A connection to one robot's gateway.
@@ -91,8 +104,15 @@ pub struct RobotLink {
 const STATUS_BACKLOG: usize = 64;
 
 impl RobotLink {
-    /// Connects within `timeout`.
+    /// Connects and authenticates (a `Ping` answered by a `Pong`) within `timeout` each.
     pub fn connect(addr: &str, key: AuthKey, sender: SenderId, timeout: Duration) -> Result<Self, LinkError> {
+        let mut link = Self::connect_unauthenticated(addr, key, sender, timeout)?;
+        link.ping(0, timeout)?;
+        Ok(link)
+    }
+
+    /// Opens the TCP connection only; the robot closes it unless a valid frame follows quickly.
+    pub fn connect_unauthenticated(addr: &str, key: AuthKey, sender: SenderId, timeout: Duration) -> Result<Self, LinkError> {
         let conn_err = |source| LinkError::Connect { addr: addr.to_string(), source };
         let addrs: Vec<_> = addr.to_socket_addrs().map_err(conn_err)?.collect();
         let mut last = std::io::Error::new(ErrorKind::NotFound, "no address");
@@ -164,8 +184,14 @@ impl RobotLink {
         self.statuses.push_back(s);
     }
 
-    /// Sends `msg` and waits for the acknowledgement of that frame.
+    /// Sends `msg` and waits for the acknowledgement of that frame (resending once after a
+    /// `Replay` refusal that says our counter is behind; see the [module docs](self)).
     pub fn request(&mut self, msg: &PlannerMessage, timeout: Duration) -> Result<Ack, LinkError> {
+        let ack = self.request_once(msg, timeout)?;
+        if self.resync(&ack) { self.request_once(msg, timeout) } else { Ok(ack) }
+    }
+
+    fn request_once(&mut self, msg: &PlannerMessage, timeout: Duration) -> Result<Ack, LinkError> {
         let seq = self.send(msg)?;
         let deadline = Instant::now() + timeout;
         loop {
@@ -179,9 +205,24 @@ impl RobotLink {
         }
     }
 
-    /// Sends a plan; the robot's acknowledgement.
+    /// Moves the counter above the robot's last accepted number when `ack` refused ours as a
+    /// replay; whether it moved.
+    fn resync(&mut self, ack: &Ack) -> bool {
+        match ack.result {
+            AckResult::Refused(RefusalReason::Replay { last, got }) if got == ack.acked_seq && last >= got => {
+                self.seq.resync_above(last)
+            }
+            _ => false,
+        }
+    }
+
+    /// Sends a plan, stamped with the time it is sent; the robot's acknowledgement.
     pub fn send_plan(&mut self, plan: &Plan, timeout: Duration) -> Result<Ack, LinkError> {
-        self.request(&PlannerMessage::Plan(plan.clone()), timeout)
+        let mut plan = plan.clone();
+        plan.created_unix_ms = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX));
+        self.request(&PlannerMessage::Plan(plan), timeout)
     }
 
     /// Cancels a plan.
@@ -194,15 +235,28 @@ impl RobotLink {
         self.request(&PlannerMessage::Stop(Stop {}), timeout)
     }
 
-    /// Pings; the pong and the round-trip time.
+    /// Pings; the pong and the round-trip time. A refused ping is [`LinkError::Refused`] with
+    /// the robot's reason (after one resend when the refusal was a replay of ours).
     pub fn ping(&mut self, nonce: u64, timeout: Duration) -> Result<(Pong, Duration), LinkError> {
+        match self.ping_once(nonce, timeout)? {
+            Ok(pong) => Ok(pong),
+            Err(ack) if self.resync(&ack) => match self.ping_once(nonce, timeout)? {
+                Ok(pong) => Ok(pong),
+                Err(ack) => Err(refusal(&ack)),
+            },
+            Err(ack) => Err(refusal(&ack)),
+        }
+    }
+
+    fn ping_once(&mut self, nonce: u64, timeout: Duration) -> Result<Result<(Pong, Duration), Ack>, LinkError> {
         let t0 = Instant::now();
-        self.send(&PlannerMessage::Ping(Ping { nonce }))?;
+        let seq = self.send(&PlannerMessage::Ping(Ping { nonce }))?;
         let deadline = t0 + timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.recv(left)? {
-                Some(RobotMessage::Pong(p)) if p.nonce == nonce => return Ok((p, t0.elapsed())),
+                Some(RobotMessage::Pong(p)) if p.nonce == nonce => return Ok(Ok((p, t0.elapsed()))),
+                Some(RobotMessage::Ack(a)) if a.acked_seq == seq || a.acked_seq == 0 => return Ok(Err(a)),
                 Some(RobotMessage::Status(s)) => self.keep_status(s),
                 Some(_) => {}
                 None => return Err(LinkError::Timeout(timeout)),

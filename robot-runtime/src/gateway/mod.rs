@@ -14,10 +14,20 @@
 //! odometry, live driver and follower), and its start pose within `safety.max_start_offset_m`
 //! of the robot's pose (see [`StartCheck`]).
 //!
-//! Structure: [`server`] (tokio: connections, bounded buffers, timeouts), [`bridge`] (the one
-//! thread that owns the iceoryx2 ports), [`validate`] (pure checks and conversions).
+//! Replays are refused across restarts: the replay guard lives in `network.state_dir`
+//! ([`replay_store`], written before a frame is acted on), and with a synchronized clock
+//! (`network.clock`) plans older or newer than `network.max_plan_age_s` are refused too.
+//!
+//! Structure: [`server`] (tokio: connections, bounded buffers, timeouts), [`admission`] (which
+//! connections are kept: peers without the key cannot starve the planner), [`replay_store`]
+//! (the persisted replay guard), [`log_limit`] (rate-limited logging of peer-caused events),
+//! [`bridge`] (the one thread that owns the iceoryx2 ports), [`validate`] (pure checks and
+//! conversions).
 
+pub mod admission;
 pub mod bridge;
+pub mod log_limit;
+pub mod replay_store;
 pub mod server;
 pub mod validate;
 
@@ -26,7 +36,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use hw_config::RobotConfig;
-use shared_types::wire::{AuthKey, ReplayGuard};
+use hw_config::key::{KeyFileError, KeyFilePolicy};
+use shared_types::wire::AuthKey;
 
 pub use server::{GatewayCounters, GatewayOptions};
 pub use validate::StartCheck;
@@ -37,22 +48,12 @@ use crate::ipc::{IpcError, IpcSettings};
 /// Why the gateway could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum GatewayError {
-    /// The key file could not be read.
-    #[error("{}: cannot read network.key_file: {source}", path.display())]
-    KeyFile {
-        /// The file.
-        path: std::path::PathBuf,
-        /// The error.
-        source: std::io::Error,
-    },
-    /// The key file does not hold a valid hex key.
-    #[error("{}: network.key_file is not a valid key: {source}", path.display())]
-    Key {
-        /// The file.
-        path: std::path::PathBuf,
-        /// The error.
-        source: shared_types::wire::KeyError,
-    },
+    /// The key file was refused (unreadable, shared permissions, not a key, weak).
+    #[error("network.key_file: {0}")]
+    KeyFile(#[from] KeyFileError),
+    /// The replay guard's state could not be opened.
+    #[error("network.state_dir: {0}")]
+    ReplayState(#[from] replay_store::ReplayStoreError),
     /// The listen address could not be bound.
     #[error("cannot listen on network.listen = {addr}: {source}")]
     Bind {
@@ -69,11 +70,14 @@ pub enum GatewayError {
     Runtime(std::io::Error),
 }
 
-/// Reads the hex key named by `network.key_file`.
-pub fn load_key(cfg: &RobotConfig) -> Result<AuthKey, GatewayError> {
-    let path = cfg.network.key_file.clone();
-    let text = std::fs::read_to_string(&path).map_err(|source| GatewayError::KeyFile { path: path.clone(), source })?;
-    AuthKey::from_hex(&text).map_err(|source| GatewayError::Key { path, source })
+/// Reads the hex key named by `network.key_file` with [`hw_config::key`]'s checks; a tolerated
+/// permission problem is logged as a warning.
+pub fn load_key(cfg: &RobotConfig, policy: KeyFilePolicy) -> Result<AuthKey, GatewayError> {
+    let loaded = hw_config::key::load_key_file(&cfg.network.key_file, policy)?;
+    if let Some(w) = &loaded.warning {
+        tracing::warn!("{w}");
+    }
+    Ok(loaded.key)
 }
 
 /// A running gateway (its own threads); dropped or [`GatewayHandle::stop`]ped, it shuts down.
@@ -134,6 +138,8 @@ pub fn start(
     opts: GatewayOptions,
     addr: SocketAddr,
 ) -> Result<GatewayHandle, GatewayError> {
+    let store = replay_store::ReplayStore::open(&cfg.network.state_dir, &cfg.name)?;
+    tracing::info!(path = %store.path().display(), senders = store.guard().len(), floor = store.guard().floor(), "gateway: replay guard restored");
     let stop = Arc::new(AtomicBool::new(false));
     let (bridge, bridge_join) = bridge::spawn(settings.clone(), stop.clone())?;
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -149,7 +155,9 @@ pub fn start(
     let shared = Arc::new(server::Shared {
         cfg: cfg.clone(),
         key,
-        guard: Mutex::new(ReplayGuard::new()),
+        store: Mutex::new(store),
+        registry: Mutex::new(server::Registry::new(cfg, &opts)),
+        log: Mutex::new(log_limit::LogLimiter::new(opts.log_burst, 10_000_000_000)),
         bridge,
         opts,
         fresh: validate::Freshness::from_config(cfg),
@@ -174,8 +182,8 @@ pub fn start(
 }
 
 /// Runs the gateway process until `stop` is set.
-pub fn run(cfg: &RobotConfig, settings: &IpcSettings, opts: GatewayOptions, stop: &AtomicBool) -> Result<(), GatewayError> {
-    let key = load_key(cfg)?;
+pub fn run(cfg: &RobotConfig, settings: &IpcSettings, opts: GatewayOptions, key_policy: KeyFilePolicy, stop: &AtomicBool) -> Result<(), GatewayError> {
+    let key = load_key(cfg, key_policy)?;
     let handle = start(cfg, key, settings, opts, cfg.network.listen)?;
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(std::time::Duration::from_millis(50));

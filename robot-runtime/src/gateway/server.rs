@@ -1,13 +1,25 @@
-//! The TCP server: one task per planner connection (a reader, a writer and a status ticker),
-//! at most `network.max_clients` of them.
+//! The TCP server: one task per planner connection (a reader, a writer and, once the
+//! connection has authenticated, a status ticker).
 //!
-//! Bounded everywhere: a frame is read header-first and refused before its body is read if
-//! the header announces more than `MAX_FRAME_LEN`; the rest of a frame must arrive within
-//! [`GatewayOptions::frame_timeout`]; an idle connection is closed after
-//! [`GatewayOptions::idle_timeout`]; each connection's outbox holds
-//! [`GatewayOptions::outbox_depth`] messages — status updates that do not fit are dropped and
-//! counted, and a client that does not take its acknowledgements is disconnected. None of it
-//! touches the follower or the driver: the control path only ever sees accepted plans.
+//! Bounded everywhere, so that a peer without the key can neither starve the planner nor fill
+//! memory or the disk:
+//! * connections are admitted by [`super::admission`]: a connection must send a frame that
+//!   authenticates (valid tag, sequence number admitted by the replay guard) within
+//!   [`GatewayOptions::auth_timeout`] of connecting, or it is closed; until then it is
+//!   *pending*, and a new connection displaces the oldest pending one (of its address first)
+//!   when the pending pool is full; authenticated connections hold one of
+//!   `network.max_clients` slots and are never displaced;
+//! * a frame is read header-first and refused before its body is read if the header announces
+//!   more than `MAX_FRAME_LEN`; the whole frame must arrive within
+//!   [`GatewayOptions::frame_timeout`] of its first byte;
+//! * an idle authenticated connection is closed after [`GatewayOptions::idle_timeout`];
+//! * each connection's outbox holds [`GatewayOptions::outbox_depth`] messages — status updates
+//!   that do not fit are dropped and counted, and a client that does not take its
+//!   acknowledgements is disconnected;
+//! * refusals and connection events are logged through a [`LogLimiter`] (a burst, then a count).
+//!
+//! Status is streamed only to authenticated connections. None of it touches the follower or
+//! the driver: the control path only ever sees accepted plans.
 
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -20,14 +32,17 @@ use shared_types::names::PlanId;
 use shared_types::planner_to_robot::PlannerMessage;
 use shared_types::robot_to_planner::{Ack, AckResult, Pong, RefusalReason, RobotMessage};
 use shared_types::state::FollowState;
-use shared_types::wire::{AuthKey, FrameError, HEADER_LEN, ReplayGuard, SenderId, SequenceCounter, frame_len_from_header};
+use shared_types::wire::{AuthKey, FrameError, HEADER_LEN, Message, SenderId, SequenceCounter, frame_len_from_header};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::{Semaphore, mpsc, watch};
+use tokio::sync::{Notify, mpsc, watch};
 
+use super::admission::{Admission, ConnId, Limits, PromoteError};
 use super::bridge::{BridgeHandle, Publish};
-use super::validate::{Freshness, StartCheck, check_plan, plan_buffer, status};
-use crate::clock::monotonic_now_ns;
+use super::log_limit::{LogLimiter, Verdict};
+use super::replay_store::{AdmitError, ReplayStore};
+use super::validate::{Freshness, StartCheck, check_freshness, check_plan, plan_buffer, sequence_ceiling, status};
+use crate::clock::{monotonic_now_ns, unix_now_us};
 
 /// The robot's sender id on the wire.
 pub const ROBOT_SENDER: SenderId = SenderId(0x8000_0001);
@@ -37,10 +52,18 @@ pub const ROBOT_SENDER: SenderId = SenderId(0x8000_0001);
 pub struct GatewayOptions {
     /// Overrides the robot file's `safety.start_check` (tests, bring-up); `None` = the file's.
     pub start_check: Option<StartCheck>,
-    /// Time allowed for the rest of a frame once its first byte arrived.
+    /// Time allowed for a whole frame once its first byte arrived.
     pub frame_timeout: Duration,
-    /// An idle connection is closed after this.
+    /// A connection that has not sent an authenticated frame this long after connecting is closed.
+    pub auth_timeout: Duration,
+    /// An idle authenticated connection is closed after this.
     pub idle_timeout: Duration,
+    /// Connections that have not authenticated yet, in all.
+    pub max_pending: usize,
+    /// Connections that have not authenticated yet, from one address.
+    pub max_pending_per_addr: usize,
+    /// Refusal and connection log lines per 10 s before they are counted instead.
+    pub log_burst: u32,
     /// Outgoing messages queued per connection.
     pub outbox_depth: usize,
     /// Time allowed for one write to a client.
@@ -52,18 +75,27 @@ impl Default for GatewayOptions {
         Self {
             start_check: None,
             frame_timeout: Duration::from_secs(2),
+            auth_timeout: Duration::from_secs(2),
             idle_timeout: Duration::from_secs(600),
+            max_pending: 64,
+            max_pending_per_addr: 32,
+            log_burst: 20,
             outbox_depth: 32,
             write_timeout: Duration::from_secs(2),
         }
     }
 }
 
-/// Takes a connection off [`GatewayCounters::open_connections`] when dropped.
-struct OpenConnection(Arc<Shared>);
+/// Takes a connection off the admission pools and [`GatewayCounters::open_connections`] when
+/// dropped.
+struct OpenConnection(Arc<Shared>, ConnId);
 
 impl Drop for OpenConnection {
     fn drop(&mut self) {
+        if let Ok(mut r) = self.0.registry.lock() {
+            r.admission.close(self.1);
+            r.kicks.remove(&self.1);
+        }
         self.0.counters.open_connections.fetch_sub(1, Ordering::Relaxed);
     }
 }
@@ -73,10 +105,18 @@ impl Drop for OpenConnection {
 pub struct GatewayCounters {
     /// Connections accepted.
     pub connections: AtomicU64,
-    /// Connections refused because `max_clients` were connected.
+    /// Connections refused because `max_clients` authenticated connections were open.
     pub refused_connections: AtomicU64,
-    /// Connections holding a `max_clients` slot now (a slot is free again once this drops).
+    /// Pending connections dropped to make room for newer ones.
+    pub displaced_connections: AtomicU64,
+    /// Connections closed because they did not authenticate in time.
+    pub auth_timeouts: AtomicU64,
+    /// Connections open now, pending or authenticated (a slot is free again once this drops).
     pub open_connections: AtomicU64,
+    /// Connections that have authenticated now.
+    pub authenticated_connections: AtomicU64,
+    /// Log lines not written because of the rate limit.
+    pub log_suppressed: AtomicU64,
     /// Frames received.
     pub frames: AtomicU64,
     /// Frames or plans refused.
@@ -87,10 +127,29 @@ pub struct GatewayCounters {
     pub status_dropped: AtomicU64,
 }
 
+/// The admission pools and the handle that drops each connection.
+pub(super) struct Registry {
+    pub admission: Admission,
+    pub kicks: std::collections::HashMap<ConnId, Arc<Notify>>,
+}
+
+impl Registry {
+    pub(super) fn new(cfg: &RobotConfig, opts: &GatewayOptions) -> Self {
+        let limits = Limits {
+            max_authenticated: usize::try_from(cfg.network.max_clients).unwrap_or(1),
+            max_pending: opts.max_pending,
+            max_pending_per_addr: opts.max_pending_per_addr,
+        };
+        Self { admission: Admission::new(limits), kicks: std::collections::HashMap::new() }
+    }
+}
+
 pub(super) struct Shared {
     pub cfg: RobotConfig,
     pub key: AuthKey,
-    pub guard: Mutex<ReplayGuard>,
+    pub store: Mutex<ReplayStore>,
+    pub registry: Mutex<Registry>,
+    pub log: Mutex<LogLimiter>,
     pub bridge: BridgeHandle,
     pub opts: GatewayOptions,
     pub fresh: Freshness,
@@ -98,10 +157,24 @@ pub(super) struct Shared {
     pub counters: Arc<GatewayCounters>,
 }
 
+impl Shared {
+    /// Logs a peer-caused line unless the rate limit says to count it instead.
+    fn limited(&self, line: impl FnOnce(u64)) {
+        let verdict = match self.log.lock() {
+            Ok(mut l) => l.check(monotonic_now_ns()),
+            Err(_) => Verdict::Log { suppressed: 0 },
+        };
+        match verdict {
+            Verdict::Log { suppressed } => line(suppressed),
+            Verdict::Suppress => {
+                self.counters.log_suppressed.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+}
+
 /// Accepts connections until `shutdown` turns true.
 pub(super) async fn serve(listener: TcpListener, shared: Arc<Shared>, mut shutdown: watch::Receiver<bool>) {
-    let max = usize::try_from(shared.cfg.network.max_clients).unwrap_or(1).max(1);
-    let slots = Arc::new(Semaphore::new(max));
     loop {
         tokio::select! {
             _ = shutdown.changed() => break,
@@ -114,30 +187,42 @@ pub(super) async fn serve(listener: TcpListener, shared: Arc<Shared>, mut shutdo
                         continue;
                     }
                 };
-                let Ok(permit) = slots.clone().try_acquire_owned() else {
-                    shared.counters.refused_connections.fetch_add(1, Ordering::Relaxed);
-                    tracing::warn!(%peer, max, "gateway: connection refused, network.max_clients reached");
-                    drop(stream);
-                    continue;
+                let kick = Arc::new(Notify::new());
+                let id = {
+                    let Ok(mut r) = shared.registry.lock() else { continue };
+                    let admitted = r.admission.admit(peer.ip());
+                    if let Some(old) = admitted.evict
+                        && let Some(k) = r.kicks.remove(&old)
+                    {
+                        shared.counters.displaced_connections.fetch_add(1, Ordering::Relaxed);
+                        k.notify_one();
+                    }
+                    r.kicks.insert(admitted.id, kick.clone());
+                    admitted.id
                 };
                 shared.counters.connections.fetch_add(1, Ordering::Relaxed);
                 shared.counters.open_connections.fetch_add(1, Ordering::Relaxed);
                 let shared = shared.clone();
                 let shutdown = shutdown.clone();
                 tokio::spawn(async move {
-                    // Declared first, dropped last: the count goes down only after the slot is free.
-                    let _open = OpenConnection(shared.clone());
-                    let _permit = permit;
-                    tracing::info!(%peer, "gateway: planner connected");
-                    connection(stream, peer, shared, shutdown).await;
-                    tracing::info!(%peer, "gateway: planner disconnected");
+                    let _open = OpenConnection(shared.clone(), id);
+                    tracing::debug!(%peer, "gateway: connection opened");
+                    connection(stream, peer, id, kick, shared, shutdown).await;
+                    tracing::debug!(%peer, "gateway: connection closed");
                 });
             }
         }
     }
 }
 
-async fn connection(stream: TcpStream, peer: SocketAddr, shared: Arc<Shared>, mut shutdown: watch::Receiver<bool>) {
+async fn connection(
+    stream: TcpStream,
+    peer: SocketAddr,
+    id: ConnId,
+    kick: Arc<Notify>,
+    shared: Arc<Shared>,
+    mut shutdown: watch::Receiver<bool>,
+) {
     let _ = stream.set_nodelay(true);
     let (mut rd, mut wr) = stream.into_split();
     let (out_tx, mut out_rx) = mpsc::channel::<RobotMessage>(shared.opts.outbox_depth.max(2));
@@ -166,54 +251,48 @@ async fn connection(stream: TcpStream, peer: SocketAddr, shared: Arc<Shared>, mu
         let _ = wr.shutdown().await;
     });
 
-    // Status ticker.
-    let rate = shared.cfg.network.status_rate_hz;
-    let period = Duration::from_secs_f64(if rate.is_finite() && rate > 0.0 { 1.0 / rate } else { 0.1 });
-    let ticker_tx = out_tx.clone();
-    let ticker_shared = shared.clone();
-    let ticker = tokio::spawn(async move {
-        let mut iv = tokio::time::interval(period);
-        iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-        loop {
-            iv.tick().await;
-            let st = status(&ticker_shared.bridge.view(), monotonic_now_ns(), &ticker_shared.fresh);
-            match ticker_tx.try_send(RobotMessage::Status(st)) {
-                Ok(()) => {}
-                Err(mpsc::error::TrySendError::Full(_)) => {
-                    ticker_shared.counters.status_dropped.fetch_add(1, Ordering::Relaxed);
-                }
-                Err(mpsc::error::TrySendError::Closed(_)) => break,
-            }
-        }
-    });
-
+    let auth_deadline = tokio::time::Instant::now() + shared.opts.auth_timeout;
+    let mut ticker: Option<tokio::task::JoinHandle<()>> = None;
     loop {
         if closed.load(Ordering::Relaxed) {
             break;
         }
+        let first_byte_deadline = if ticker.is_some() { tokio::time::Instant::now() + shared.opts.idle_timeout } else { auth_deadline };
         let frame = tokio::select! {
             _ = shutdown.changed() => break,
-            f = read_frame(&mut rd, &shared.opts) => f,
+            () = kick.notified() => {
+                shared.limited(|suppressed| tracing::info!(%peer, suppressed, "gateway: unauthenticated connection dropped for a newer one"));
+                break;
+            }
+            f = read_frame(&mut rd, first_byte_deadline, &shared.opts) => f,
         };
-        let reply = match frame {
+        let Outcome { reply, newly_authenticated, close_after_reply } = match frame {
             Ok(bytes) => {
                 shared.counters.frames.fetch_add(1, Ordering::Relaxed);
-                handle_frame(&bytes, &shared).await
+                handle_frame(&bytes, &shared, id, peer, ticker.is_some()).await
             }
             Err(ReadError::Closed) => break,
             Err(ReadError::Timeout) => {
-                tracing::info!(%peer, "gateway: read timeout, closing");
+                if ticker.is_none() {
+                    shared.counters.auth_timeouts.fetch_add(1, Ordering::Relaxed);
+                    shared.limited(|suppressed| tracing::info!(%peer, suppressed, "gateway: no authenticated frame in time, closing"));
+                } else {
+                    tracing::info!(%peer, "gateway: read timeout, closing");
+                }
                 break;
             }
             Err(ReadError::Header { seq, error }) => {
                 // The stream cannot be resynchronised after a bad header: answer, then close.
                 shared.counters.refusals.fetch_add(1, Ordering::Relaxed);
-                tracing::warn!(%peer, %error, "gateway: bad frame header");
+                shared.limited(|suppressed| tracing::warn!(%peer, %error, suppressed, "gateway: bad frame header"));
                 let ack = Ack { acked_seq: seq, plan_id: None, result: AckResult::Refused(RefusalReason::from(&error)) };
                 let _ = tokio::time::timeout(shared.opts.write_timeout, out_tx.send(RobotMessage::Ack(ack))).await;
                 break;
             }
         };
+        if newly_authenticated {
+            ticker = Some(spawn_ticker(out_tx.clone(), shared.clone()));
+        }
         if let Some(msg) = reply {
             // Acknowledgements are not dropped: a client that does not read them is cut off.
             if tokio::time::timeout(shared.opts.write_timeout, out_tx.send(msg)).await.is_err() {
@@ -221,10 +300,55 @@ async fn connection(stream: TcpStream, peer: SocketAddr, shared: Arc<Shared>, mu
                 break;
             }
         }
+        if close_after_reply {
+            break;
+        }
     }
-    ticker.abort();
+    if let Some(t) = ticker {
+        t.abort();
+        shared.counters.authenticated_connections.fetch_sub(1, Ordering::Relaxed);
+        tracing::info!(%peer, "gateway: planner disconnected");
+    }
     drop(out_tx);
     let _ = tokio::time::timeout(Duration::from_secs(1), writer).await;
+}
+
+/// What one frame led to.
+struct Outcome {
+    /// The answer.
+    reply: Option<RobotMessage>,
+    /// The frame authenticated its connection, which now holds a `max_clients` slot.
+    newly_authenticated: bool,
+    /// Close the connection once the answer is out.
+    close_after_reply: bool,
+}
+
+impl Outcome {
+    fn reply(reply: Option<RobotMessage>) -> Self {
+        Self { reply, newly_authenticated: false, close_after_reply: false }
+    }
+}
+
+/// Streams `Status` at `network.status_rate_hz` into a connection's outbox.
+fn spawn_ticker(tx: mpsc::Sender<RobotMessage>, shared: Arc<Shared>) -> tokio::task::JoinHandle<()> {
+    // The rate is validated (0.1..=100 Hz); the fallback only guards a hand-built config.
+    let rate = shared.cfg.network.status_rate_hz;
+    let period = Duration::from_secs_f64(if rate.is_finite() && (0.1..=100.0).contains(&rate) { 1.0 / rate } else { 0.1 });
+    tokio::spawn(async move {
+        let mut iv = tokio::time::interval(period);
+        iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        loop {
+            iv.tick().await;
+            let st = status(&shared.bridge.view(), monotonic_now_ns(), &shared.fresh);
+            match tx.try_send(RobotMessage::Status(st)) {
+                Ok(()) => {}
+                Err(mpsc::error::TrySendError::Full(_)) => {
+                    shared.counters.status_dropped.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(mpsc::error::TrySendError::Closed(_)) => break,
+            }
+        }
+    })
 }
 
 enum ReadError {
@@ -233,14 +357,21 @@ enum ReadError {
     Header { seq: u64, error: FrameError },
 }
 
-async fn read_frame(rd: &mut tokio::net::tcp::OwnedReadHalf, opts: &GatewayOptions) -> Result<Vec<u8>, ReadError> {
+/// Reads one frame: its first byte by `first_byte_deadline`, the whole of it within
+/// `opts.frame_timeout` of that byte.
+async fn read_frame(
+    rd: &mut tokio::net::tcp::OwnedReadHalf,
+    first_byte_deadline: tokio::time::Instant,
+    opts: &GatewayOptions,
+) -> Result<Vec<u8>, ReadError> {
     let mut header = [0u8; HEADER_LEN];
-    match tokio::time::timeout(opts.idle_timeout, rd.read_exact(&mut header[..1])).await {
+    match tokio::time::timeout_at(first_byte_deadline, rd.read_exact(&mut header[..1])).await {
         Ok(Ok(_)) => {}
         Ok(Err(_)) => return Err(ReadError::Closed),
         Err(_) => return Err(ReadError::Timeout),
     }
-    match tokio::time::timeout(opts.frame_timeout, rd.read_exact(&mut header[1..])).await {
+    let frame_deadline = tokio::time::Instant::now() + opts.frame_timeout;
+    match tokio::time::timeout_at(frame_deadline, rd.read_exact(&mut header[1..])).await {
         Ok(Ok(_)) => {}
         Ok(Err(_)) => return Err(ReadError::Closed),
         Err(_) => return Err(ReadError::Timeout),
@@ -251,7 +382,7 @@ async fn read_frame(rd: &mut tokio::net::tcp::OwnedReadHalf, opts: &GatewayOptio
         .map_err(|error| ReadError::Header { seq: u64::from_le_bytes(seq), error })?;
     let mut buf = vec![0u8; len];
     buf[..HEADER_LEN].copy_from_slice(&header);
-    match tokio::time::timeout(opts.frame_timeout, rd.read_exact(&mut buf[HEADER_LEN..])).await {
+    match tokio::time::timeout_at(frame_deadline, rd.read_exact(&mut buf[HEADER_LEN..])).await {
         Ok(Ok(_)) => Ok(buf),
         Ok(Err(_)) => Err(ReadError::Closed),
         Err(_) => Err(ReadError::Timeout),
@@ -260,7 +391,7 @@ async fn read_frame(rd: &mut tokio::net::tcp::OwnedReadHalf, opts: &GatewayOptio
 
 fn refused(shared: &Shared, acked_seq: u64, plan_id: Option<PlanId>, reason: RefusalReason) -> Option<RobotMessage> {
     shared.counters.refusals.fetch_add(1, Ordering::Relaxed);
-    tracing::warn!(acked_seq, ?plan_id, %reason, "gateway: refused");
+    shared.limited(|suppressed| tracing::warn!(acked_seq, ?plan_id, %reason, suppressed, "gateway: refused"));
     Some(RobotMessage::Ack(Ack { acked_seq, plan_id, result: AckResult::Refused(reason) }))
 }
 
@@ -278,24 +409,87 @@ async fn publish(shared: &Shared, request: impl FnOnce(tokio::sync::oneshot::Sen
     }
 }
 
-async fn handle_frame(bytes: &[u8], shared: &Shared) -> Option<RobotMessage> {
+/// Answers one frame. A frame authenticates its connection when its tag is valid and the
+/// replay guard admitted (and wrote to disk) its sequence number; the first such frame of a
+/// pending connection claims one of `network.max_clients` slots before it is acted on, and is
+/// refused with `TooManyClients` (then the connection closes) when none is free.
+async fn handle_frame(bytes: &[u8], shared: &Shared, id: ConnId, peer: SocketAddr, authenticated: bool) -> Outcome {
     let header_seq = bytes.get(8..16).and_then(|b| <[u8; 8]>::try_from(b).ok()).map_or(0, u64::from_le_bytes);
-    let decoded = match shared.guard.lock() {
-        Ok(mut g) => PlannerMessage::decode(bytes, &shared.key, &mut g),
-        Err(_) => return refused(shared, header_seq, None, RefusalReason::Internal),
+    let opened = match PlannerMessage::open(bytes, &shared.key) {
+        Ok(o) => o,
+        Err(e) => return failed_authentication(shared, id, authenticated, refused(shared, header_seq, None, RefusalReason::from(&e))),
     };
-    let received = match decoded {
-        Ok(r) => r,
-        Err(e) => return refused(shared, header_seq, None, RefusalReason::from(&e)),
+    let ceiling = sequence_ceiling(&shared.cfg, unix_now_us());
+    let admitted = match shared.store.lock() {
+        Ok(mut store) => store.admit(opened.sender, opened.seq, ceiling),
+        Err(_) => return Outcome::reply(refused(shared, header_seq, None, RefusalReason::Internal)),
     };
-    let seq = received.seq;
-    match received.message {
+    match admitted {
+        Ok(()) => {}
+        Err(AdmitError::Refused(e)) => {
+            return failed_authentication(shared, id, authenticated, refused(shared, opened.seq, None, RefusalReason::from(&e)));
+        }
+        Err(AdmitError::Persist(e)) => {
+            tracing::error!(error = %e, "gateway: cannot persist the replay guard; refusing the frame");
+            return Outcome::reply(refused(shared, opened.seq, None, RefusalReason::Internal));
+        }
+    }
+    let seq = opened.seq;
+    let mut newly_authenticated = false;
+    if !authenticated {
+        let promoted = match shared.registry.lock() {
+            Ok(mut r) => r.admission.promote(id),
+            Err(_) => Err(PromoteError::Unknown),
+        };
+        match promoted {
+            Ok(()) => {
+                newly_authenticated = true;
+                shared.counters.authenticated_connections.fetch_add(1, Ordering::Relaxed);
+                tracing::info!(%peer, "gateway: planner connected");
+            }
+            Err(e) => {
+                shared.counters.refused_connections.fetch_add(1, Ordering::Relaxed);
+                let max = match e {
+                    PromoteError::Full { max } => u32::try_from(max).unwrap_or(u32::MAX),
+                    PromoteError::Unknown => shared.cfg.network.max_clients,
+                };
+                shared.limited(|suppressed| tracing::warn!(%peer, max, suppressed, "gateway: connection refused, network.max_clients reached"));
+                let reply = Some(RobotMessage::Ack(Ack { acked_seq: seq, plan_id: None, result: AckResult::Refused(RefusalReason::TooManyClients { max }) }));
+                return Outcome { reply, newly_authenticated: false, close_after_reply: true };
+            }
+        }
+    }
+    let reply = match opened.message {
+        Ok(m) => answer(m, seq, shared).await,
+        Err(e) => refused(shared, seq, None, RefusalReason::from(&e)),
+    };
+    Outcome { reply, newly_authenticated, close_after_reply: false }
+}
+
+/// A pending connection may send at most this many frames that fail to authenticate.
+const MAX_PENDING_FAILURES: u32 = 3;
+
+/// The outcome of a frame that did not authenticate: counted against a pending connection,
+/// which is closed after [`MAX_PENDING_FAILURES`] of them (it will not get the key right).
+fn failed_authentication(shared: &Shared, id: ConnId, authenticated: bool, reply: Option<RobotMessage>) -> Outcome {
+    if authenticated {
+        return Outcome::reply(reply);
+    }
+    let failures = shared.registry.lock().map_or(MAX_PENDING_FAILURES, |mut r| r.admission.note_failure(id));
+    Outcome { reply, newly_authenticated: false, close_after_reply: failures >= MAX_PENDING_FAILURES }
+}
+
+async fn answer(message: PlannerMessage, seq: u64, shared: &Shared) -> Option<RobotMessage> {
+    match message {
         PlannerMessage::Ping(p) => {
             let uptime_ms = monotonic_now_ns().saturating_sub(shared.started_ns) / 1_000_000;
             Some(RobotMessage::Pong(Pong { nonce: p.nonce, uptime_ms }))
         }
         PlannerMessage::Plan(plan) => {
             let id = Some(plan.plan_id);
+            if let Err(reason) = check_freshness(&plan, &shared.cfg, unix_now_us() / 1000) {
+                return refused(shared, seq, id, reason);
+            }
             let now = monotonic_now_ns();
             let view = shared.bridge.view();
             if let Err(reason) = check_plan(&plan, &shared.cfg, &view, now, shared.opts.start_check.unwrap_or(shared.cfg.safety.start_check)) {

@@ -2,6 +2,7 @@
 //! streams. No I/O; the time is passed in.
 
 use hw_config::RobotConfig;
+use hw_config::robot::WallClock;
 use shared_types::faults::Faults;
 use shared_types::geometry::Pose2;
 use shared_types::ipc::{DriverStatus, FollowerStatus, Odometry, PLAN_CAPACITY, PathPoint, PlanBuffer};
@@ -85,6 +86,30 @@ impl RobotView {
         }
         Faults(bits)
     }
+}
+
+/// The highest sequence number the gateway accepts now: with a synchronized clock
+/// (`network.clock`), the robot's Unix time in microseconds plus `network.max_plan_age_s` (an
+/// honest planner numbers its frames from its own Unix time in microseconds); otherwise
+/// [`MAX_SEQUENCE`](shared_types::wire::MAX_SEQUENCE).
+pub fn sequence_ceiling(cfg: &RobotConfig, now_unix_us: u64) -> u64 {
+    match cfg.network.clock {
+        WallClock::Synchronized => now_unix_us.saturating_add((cfg.network.max_plan_age_s * 1e6) as u64),
+        WallClock::Unsynchronized => shared_types::wire::MAX_SEQUENCE,
+    }
+}
+
+/// With a synchronized clock: refuses a plan created more than `network.max_plan_age_s` before
+/// or after `now_unix_ms` (a recorded plan, or a planner whose clock is off).
+pub fn check_freshness(plan: &Plan, cfg: &RobotConfig, now_unix_ms: u64) -> Result<(), RefusalReason> {
+    if cfg.network.clock == WallClock::Unsynchronized {
+        return Ok(());
+    }
+    let max_age_ms = (cfg.network.max_plan_age_s * 1000.0) as u64;
+    if plan.created_unix_ms.abs_diff(now_unix_ms) > max_age_ms {
+        return Err(RefusalReason::PlanNotFresh { created_unix_ms: plan.created_unix_ms, robot_unix_ms: now_unix_ms, max_age_ms });
+    }
+    Ok(())
 }
 
 fn mm(v_m: f64) -> u32 {
@@ -292,6 +317,26 @@ mod tests {
         // The last plan's outcome does not block the next one.
         blind.follower = Some(FollowerStatus { timestamp_ns: now, faults: Faults::OFF_PATH.0, ..Default::default() });
         assert_eq!(check_plan(&plan(0.0, 500, None), &c, &blind, now, StartCheck::Off), Ok(()));
+    }
+
+    #[test]
+    fn plans_outside_the_age_window_are_refused_with_a_synchronized_clock() {
+        let mut c = cfg();
+        let now_ms = 1_766_000_000_000;
+        let mut p = plan(0.0, 500, None);
+        for (created, ok) in [(now_ms, true), (now_ms - 29_000, true), (now_ms + 29_000, true), (now_ms - 31_000, false), (0, false), (4_102_444_800_000, false)] {
+            p.created_unix_ms = created;
+            assert_eq!(check_freshness(&p, &c, now_ms).is_ok(), ok, "created {created}");
+        }
+        p.created_unix_ms = 0;
+        assert_eq!(
+            check_freshness(&p, &c, now_ms),
+            Err(RefusalReason::PlanNotFresh { created_unix_ms: 0, robot_unix_ms: now_ms, max_age_ms: 30_000 })
+        );
+        assert_eq!(sequence_ceiling(&c, 1_000_000), 31_000_000);
+        c.network.clock = WallClock::Unsynchronized;
+        assert_eq!(check_freshness(&p, &c, now_ms), Ok(()));
+        assert_eq!(sequence_ceiling(&c, 1_000_000), shared_types::wire::MAX_SEQUENCE);
     }
 
     #[test]

@@ -80,7 +80,20 @@ pub enum FrameError {
         /// Sequence in the frame.
         got: u64,
     },
-    /// The replay guard already tracks its maximum number of senders.
+    /// The sequence number is above the highest the receiver accepts (see
+    /// [`ReplayGuard::check`](super::ReplayGuard::check)): refused and not recorded, so that one
+    /// frame cannot lock its sender out.
+    #[error("sequence {got} from sender {sender} is above the highest accepted now, {max} (sender clock ahead, or a corrupt counter)")]
+    SequenceAhead {
+        /// The sender id.
+        sender: u32,
+        /// Sequence in the frame.
+        got: u64,
+        /// The ceiling.
+        max: u64,
+    },
+    /// The replay guard already tracks its maximum number of senders (no longer produced by
+    /// [`ReplayGuard`](super::ReplayGuard), which evicts instead; kept for its wire mapping).
     #[error("too many distinct senders ({max}); refusing new sender {sender}")]
     TooManySenders {
         /// The guard's capacity.

@@ -44,18 +44,38 @@ pub trait Message: Sized {
 
     /// Authenticates, replay-checks, decodes and validates one complete frame.
     fn decode(bytes: &[u8], key: &AuthKey, guard: &mut ReplayGuard) -> Result<Received<Self>, FrameError> {
+        let opened = Self::open(bytes, key)?;
+        guard.check_and_record(opened.sender, opened.seq)?;
+        Ok(Received { sender: opened.sender, seq: opened.seq, message: opened.message? })
+    }
+
+    /// Authenticates one complete frame and decodes its body, without the replay check: for a
+    /// receiver that checks, persists and records the sequence number itself (in that order,
+    /// before it acts on the message). Refuses a bad frame, a bad tag, a kind of the other
+    /// direction and an unknown kind; a body that does not decode or validate comes back in
+    /// [`Opened::message`], since its sequence number still counts as used.
+    fn open(bytes: &[u8], key: &AuthKey) -> Result<Opened<Self>, FrameError> {
         let raw = decode_frame(bytes, key)?;
         if !Self::is_own_direction(raw.kind) {
             return Err(FrameError::WrongDirection { kind: raw.kind });
         }
-        // Reject unknown kinds before touching the replay state.
         let message = Self::decode_body(raw.kind, raw.body);
         if let Err(FrameError::UnknownKind { kind }) = message {
             return Err(FrameError::UnknownKind { kind });
         }
-        guard.check_and_record(raw.sender, raw.seq)?;
-        Ok(Received { sender: raw.sender, seq: raw.seq, message: message? })
+        Ok(Opened { sender: raw.sender, seq: raw.seq, message })
     }
+}
+
+/// An authenticated frame whose sequence number has not been checked yet; see [`Message::open`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Opened<M> {
+    /// Who sent it.
+    pub sender: SenderId,
+    /// Its sequence number.
+    pub seq: u64,
+    /// The decoded message, or why its body was refused.
+    pub message: Result<M, FrameError>,
 }
 
 /// A decoded, authenticated message with the envelope fields it came with.

@@ -31,8 +31,8 @@ mod replay;
 
 pub use error::{FieldPath, FrameError, ValidationError};
 pub use frame::{
-    decode_frame, encode_frame, frame_len_from_header, Message, RawFrame, Received, HEADER_LEN,
+    decode_frame, encode_frame, frame_len_from_header, Message, Opened, RawFrame, Received, HEADER_LEN,
     MAGIC, MAX_BODY_LEN, MAX_FRAME_LEN, PROTOCOL_VERSION, TAG_LEN,
 };
 pub use key::{AuthKey, KeyError};
-pub use replay::{ReplayGuard, SenderId, SequenceCounter};
+pub use replay::{MAX_SEQUENCE, ReplayGuard, SenderId, SequenceCounter};

@@ -287,6 +287,7 @@ pub struct Rig {
     pub dir: PathBuf,
     pub port: u16,
     pub ipc_root: String,
+    ipc_prefix: String,
     pub key: AuthKey,
     sim: Option<Child>,
     up: Option<Child>,
@@ -314,6 +315,17 @@ fn wait_exit(child: &mut Child, timeout: Duration) -> bool {
     false
 }
 
+fn spawn_up(bin: &Path, ipc_root: &str, prefix: &str, robot: &Path, log: &Path) -> Child {
+    Command::new(bin)
+        .args(["--ipc-root", ipc_root, "--ipc-prefix", prefix, "up", "--config"])
+        .arg(robot)
+        .env("RUST_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .unwrap()
+}
+
 impl Rig {
     /// Starts candump, the simulator and `dtn-robot up` for `base`, and waits until the
     /// gateway reports the robot idle with no faults.
@@ -322,12 +334,13 @@ impl Rig {
         let dir = run_dir().join(case);
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join("robot.key"), KEY_HEX).unwrap();
+        hw_config::key::write_key_file(&dir.join("robot.key"), KEY_HEX).unwrap();
         let port = free_port();
         let mut e = hw_config::edit::TomlEdit::parse(base.profile()).unwrap();
         e.set_str("driver.interface", IFACE).unwrap();
         e.set_str("network.listen", &format!("127.0.0.1:{port}")).unwrap();
         e.set_str("network.key_file", &dir.join("robot.key").display().to_string()).unwrap();
+        e.set_str("network.state_dir", &dir.join("state").display().to_string()).unwrap();
         if in_vm() {
             // The emulated VM stalls processes for a few hundred ms now and then; a
             // stale-odometry blip would fault a plan that is tracking fine. The command
@@ -357,20 +370,14 @@ impl Rig {
             .stderr(std::fs::File::create(dir.join("sim.log")).unwrap())
             .spawn()
             .unwrap();
-        let up = Command::new(&bins.robot)
-            .args(["--ipc-root", &ipc_root, "--ipc-prefix", &prefix, "up", "--config"])
-            .arg(&robot)
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(dir.join("up.log")).unwrap())
-            .spawn()
-            .unwrap();
+        let up = spawn_up(&bins.robot, &ipc_root, &prefix, &robot, &dir.join("up.log"));
         let rig = Rig {
             case,
             base,
             dir,
             port,
             ipc_root,
+            ipc_prefix: prefix,
             key: AuthKey::from_hex(KEY_HEX).unwrap(),
             sim: Some(sim),
             up: Some(up),
@@ -382,6 +389,22 @@ impl Rig {
         rig.wait_idle(Duration::from_secs(120));
         figure(case, "stack up (s)", format!("{:.1}", t0.elapsed().as_secs_f64()));
         rig
+    }
+
+    /// Stops the whole runtime (`dtn-robot up`, SIGINT) and starts it again on the same robot
+    /// file and state folder; waits until the robot is idle again.
+    pub fn restart_runtime(&mut self) {
+        if let Some(mut up) = self.up.take() {
+            signal(up.id(), "-INT");
+            if !wait_exit(&mut up, Duration::from_secs(30)) {
+                let _ = up.kill();
+                let _ = up.wait();
+            }
+        }
+        let bins = bins().unwrap();
+        let log = self.dir.join("up-restarted.log");
+        self.up = Some(spawn_up(&bins.robot, &self.ipc_root, &self.ipc_prefix, &self.dir.join("robot.toml"), &log));
+        self.wait_idle(Duration::from_secs(120));
     }
 
     pub fn addr(&self) -> String {
