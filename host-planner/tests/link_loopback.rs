@@ -141,7 +141,9 @@ fn link_matches_acks_keeps_statuses_and_pings() {
     assert_eq!(link.cancel(PlanId(12), t).unwrap().result, AckResult::Accepted);
     drop(link);
     let got = robot.join().unwrap();
-    assert_eq!(got.len(), 5);
+    // Each connect authenticates with a ping: 2 of them, plus the 5 requests.
+    assert_eq!(got.len(), 7);
+    assert!(matches!(got[0], PlannerMessage::Ping(_)) && matches!(got[6], PlannerMessage::Cancel(_)));
 }
 
 #[test]
@@ -155,10 +157,50 @@ fn connect_failure_and_wrong_key_are_reported() {
     let listener = TcpListener::bind("127.0.0.1:0").unwrap();
     let addr = listener.local_addr().unwrap().to_string();
     let robot = fake_robot(listener, 1);
-    let mut link = RobotLink::connect(&addr, AuthKey::new([9u8; 32]).unwrap(), SenderId(1), Duration::from_secs(20)).unwrap();
-    // The robot's replies are signed with the right key, which this link does not have.
-    let r = link.stop(Duration::from_secs(20));
+    // The robot's replies are signed with the right key, which this link does not have: the
+    // connect's authenticating ping already fails.
+    let r = RobotLink::connect(&addr, AuthKey::new([9u8; 32]).unwrap(), SenderId(1), Duration::from_secs(20));
     assert!(matches!(r, Err(LinkError::Frame(_))), "{r:?}");
-    drop(link);
     let _ = robot.join();
+}
+
+/// A robot that says it has seen a higher number from this sender: the link moves its counter
+/// above it and resends once; any other refusal of a ping comes back as `LinkError::Refused`.
+#[test]
+fn a_replay_refusal_resyncs_once_and_other_refusals_are_returned() {
+    use shared_types::wire::Message as _;
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = listener.local_addr().unwrap().to_string();
+    let robot = std::thread::spawn(move || {
+        let key = AuthKey::new(KEY).unwrap();
+        let (mut s, _) = listener.accept().unwrap();
+        let mut seq = SequenceCounter::starting_now(SenderId(0x8000_0001));
+        let mut seen = Vec::new();
+        let mut last = 0u64;
+        for i in 0..3 {
+            let mut h = [0u8; HEADER_LEN];
+            s.read_exact(&mut h).unwrap();
+            let mut buf = vec![0u8; frame_len_from_header(&h).unwrap()];
+            buf[..HEADER_LEN].copy_from_slice(&h);
+            s.read_exact(&mut buf[HEADER_LEN..]).unwrap();
+            let opened = PlannerMessage::open(&buf, &key).unwrap();
+            seen.push(opened.seq);
+            let reply = match (i, opened.message.unwrap()) {
+                (0, _) => {
+                    last = opened.seq + 5_000_000;
+                    RobotMessage::Ack(Ack { acked_seq: opened.seq, plan_id: None, result: AckResult::Refused(RefusalReason::Replay { last, got: opened.seq }) })
+                }
+                (1, PlannerMessage::Ping(p)) if opened.seq > last => RobotMessage::Pong(Pong { nonce: p.nonce, uptime_ms: 1 }),
+                _ => RobotMessage::Ack(Ack { acked_seq: opened.seq, plan_id: None, result: AckResult::Refused(RefusalReason::TooManyClients { max: 1 }) }),
+            };
+            s.write_all(&reply.encode(&mut seq, &key).unwrap()).unwrap();
+        }
+        seen
+    });
+    let t = Duration::from_secs(20);
+    let mut link = RobotLink::connect(&addr, AuthKey::new(KEY).unwrap(), SenderId(3), t).unwrap();
+    let r = link.ping(2, t);
+    assert!(matches!(r, Err(LinkError::Refused(RefusalReason::TooManyClients { max: 1 }))), "{r:?}");
+    let seen = robot.join().unwrap();
+    assert!(seen[1] > seen[0] + 5_000_000, "{seen:?}");
 }

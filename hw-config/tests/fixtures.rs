@@ -144,3 +144,25 @@ fn camera_errors() {
     let short = profiles::CAMERA_ELEVATED_1280X704.replace("distortion = [0.0, 0.0, 0.0, 0.0, 0.0]", "distortion = [0.0, 0.0]");
     assert!(matches!(CameraConfig::from_toml_str(&short, "c.toml"), Err(ConfigError::Parse { .. })));
 }
+
+#[test]
+fn network_rates_ages_and_state_dir_are_validated() {
+    for (from, to, field) in [
+        ("status_rate_hz = 10.0", "status_rate_hz = 1e-300", "network.status_rate_hz"),
+        ("status_rate_hz = 10.0", "status_rate_hz = nan", "network.status_rate_hz"),
+        ("max_plan_age_s = 30.0", "max_plan_age_s = 0.0", "network.max_plan_age_s"),
+        ("max_plan_age_s = 30.0", "max_plan_age_s = inf", "network.max_plan_age_s"),
+        ("state_dir = \"/var/lib/dreamtonav\"", "state_dir = \"\"", "network.state_dir"),
+    ] {
+        let text = profiles::ROBOT_UGV_ODRIVE.replace(from, to);
+        assert_ne!(text, profiles::ROBOT_UGV_ODRIVE, "{from}");
+        let e = RobotConfig::from_toml_str(&text, "robots/ugv.toml").unwrap_err();
+        assert!(e.field_errors().iter().any(|f| f.field == field), "{to}: {e}");
+    }
+    let bad_clock = profiles::ROBOT_UGV_ODRIVE.replace("clock = \"synchronized\"", "clock = \"gps\"");
+    let e = RobotConfig::from_toml_str(&bad_clock, "robots/ugv.toml").unwrap_err();
+    assert!(e.to_string().contains("unknown variant `gps`, expected `synchronized` or `unsynchronized`"), "{e}");
+    let rel = profiles::ROBOT_UGV_ODRIVE.replace("state_dir = \"/var/lib/dreamtonav\"", "state_dir = \"state\"");
+    let r = RobotConfig::from_toml_str(&rel, "/opt/robots/ugv.toml").unwrap();
+    assert_eq!(r.network.state_dir, Path::new("/opt/robots/state"));
+}
