@@ -652,7 +652,7 @@ fn mutated_frames_over_many_connections_never_move_the_robot() {
     use rand::{Rng, SeedableRng};
     let cfg = cfg(4);
     let robot = Robot::start("mutate", &cfg, GatewayOptions { auth_timeout: Duration::from_millis(500), ..GatewayOptions::default() });
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0xD7_16);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0xD716);
     let key = AuthKey::new(KEY).unwrap();
     let mut seq = SequenceCounter::starting_now(SenderId(900));
     let mut frames = 0u64;
