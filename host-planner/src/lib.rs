@@ -43,4 +43,5 @@ pub mod refine;
 pub mod report;
 pub mod scene;
 pub mod trajectory;
+pub mod verify;
 pub mod video;

@@ -1,0 +1,624 @@
+//! Checks on a dream before its plan can be sent: is the robot tracked through the clip, could
+//! this robot move like that, does the scene hold still, and does the path do what was asked?
+//!
+//! * In: [`Evidence`] — what the extraction measured in every frame (the smoothed trajectory in
+//!   the plan frame: m, s, rad; the raw measurement; whether the box was detected; the pose fit's
+//!   residual and the detected-to-predicted box-size ratio; the camera-motion fit), the robot's
+//!   [`Limits`] and half width, and optionally the goal region and the objects' footprints (plan
+//!   frame, m). [`Thresholds`] states every bound and its margin.
+//! * Out: a [`Verification`]: one [`Check`] per rule with its figure, its threshold and a pass or
+//!   fail, and the verdict (every check passes). Checks whose evidence is missing (no goal given,
+//!   no objects known) are left out, not passed silently.
+//!
+//! Pure: no I/O, no clock. The pipeline builds the [`Evidence`] from its own outputs, so the
+//! checks run on any video — built-in, Cosmos, or a file.
+
+use serde::Serialize;
+
+/// What was measured in one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FrameEvidence {
+    /// Time, s.
+    pub t_s: f64,
+    /// Smoothed position, m (plan frame).
+    pub x_m: f64,
+    /// Smoothed position, m (plan frame).
+    pub y_m: f64,
+    /// Smoothed heading, rad.
+    pub yaw_rad: f64,
+    /// The raw ground measurement of this frame, m, if there was one.
+    pub measured_xy_m: Option<(f64, f64)>,
+    /// Whether the detector found the robot in this frame (not bridged, not missing).
+    pub detected: bool,
+    /// The pose fit's edge RMS, px.
+    pub fit_rms_px: Option<f64>,
+    /// The detected box's height over the height of the robot's body box projected at the
+    /// fitted pose (1 for a robot of the robot file's size).
+    pub size_ratio: Option<f64>,
+    /// Whether the camera-motion fit held in this frame (tracked, or the reference frame; a
+    /// scene too bare to show motion counts as holding).
+    pub camera_held: bool,
+    /// The camera-motion fit's reprojection RMS, px, when it tracked this frame.
+    pub camera_rms_px: Option<f64>,
+}
+
+/// The robot's limits (the robot file's `[limits]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// m/s.
+    pub max_linear_m_s: f64,
+    /// rad/s.
+    pub max_angular_rad_s: f64,
+    /// m/s².
+    pub max_accel_m_s2: f64,
+}
+
+/// Where the path must end, plan frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GoalRegion {
+    /// m.
+    pub x_m: f64,
+    /// m.
+    pub y_m: f64,
+    /// m.
+    pub radius_m: f64,
+}
+
+/// An object's footprint on the ground, plan frame, m.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Footprint {
+    /// A circle.
+    Circle {
+        /// Name, for messages.
+        name: String,
+        /// Centre x, m.
+        x_m: f64,
+        /// Centre y, m.
+        y_m: f64,
+        /// Radius, m.
+        radius_m: f64,
+    },
+    /// A convex polygon (corners in order).
+    Polygon {
+        /// Name, for messages.
+        name: String,
+        /// Corners, m.
+        corners: Vec<(f64, f64)>,
+    },
+}
+
+impl Footprint {
+    /// The object's name.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Circle { name, .. } | Self::Polygon { name, .. } => name,
+        }
+    }
+
+    /// Signed distance from a point to the footprint's boundary, m (negative inside).
+    pub fn signed_distance(&self, x: f64, y: f64) -> f64 {
+        match self {
+            Self::Circle { x_m, y_m, radius_m, .. } => (x - x_m).hypot(y - y_m) - radius_m,
+            Self::Polygon { corners, .. } => polygon_signed_distance(corners, x, y),
+        }
+    }
+}
+
+fn polygon_signed_distance(corners: &[(f64, f64)], x: f64, y: f64) -> f64 {
+    let n = corners.len();
+    if n == 0 {
+        return f64::INFINITY;
+    }
+    let mut best = f64::INFINITY;
+    let mut inside = false;
+    for i in 0..n {
+        let (ax, ay) = corners[i];
+        let (bx, by) = corners[(i + 1) % n];
+        let (dx, dy) = (bx - ax, by - ay);
+        let len2 = dx * dx + dy * dy;
+        let t = if len2 > 0.0 { (((x - ax) * dx + (y - ay) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        best = best.min((x - ax - t * dx).hypot(y - ay - t * dy));
+        if (ay > y) != (by > y) && x < ax + (y - ay) * dx / dy {
+            inside = !inside;
+        }
+    }
+    if inside { -best } else { best }
+}
+
+/// Every bound the checks use. The defaults are stated in the field docs; they are margins
+/// around what a real robot and a faithful video do, not figures fitted to any one video.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Thresholds {
+    /// Smallest fraction of frames with the robot detected (default 0.6).
+    pub min_detected_fraction: f64,
+    /// Longest run of frames without a detection, s (default 1.0 s).
+    pub max_gap_s: f64,
+    /// Largest 90th-percentile pose-fit residual, px (default 12 px).
+    pub max_fit_rms_p90_px: f64,
+    /// Speed, yaw rate and acceleration may exceed the robot's limits by this factor (default
+    /// 1.5: the extraction is noisy, and the speed profile caps the plan to the limits anyway).
+    pub limit_margin: f64,
+    /// Acceleration is differentiated twice from a noisy track: its own, larger factor (default 3).
+    pub accel_margin: f64,
+    /// The window the speed, yaw rate and acceleration are measured over, s (default 0.5 s).
+    pub rate_window_s: f64,
+    /// A jump between consecutive raw measurements beyond `max(teleport_speed_factor ×
+    /// max_linear_m_s × dt, teleport_min_m)` is a teleport (defaults 3 and 0.25 m).
+    pub teleport_speed_factor: f64,
+    /// See `teleport_speed_factor`, m.
+    pub teleport_min_m: f64,
+    /// Largest spread of the apparent size along the clip: the ratio of the 90th to the 10th
+    /// percentile of the size ratio (default 1.35); and its median must lie within
+    /// `1 / max_size_median_error ..= max_size_median_error` (default 1.5).
+    pub max_size_spread: f64,
+    /// See `max_size_spread`.
+    pub max_size_median_error: f64,
+    /// Smallest fraction of frames in which the camera-motion fit held (default 0.8).
+    pub min_camera_held_fraction: f64,
+    /// Largest median camera-motion reprojection RMS, px (default 3 px).
+    pub max_camera_rms_px: f64,
+    /// At rest at the end: the mean speed over the last `rate_window_s` at most
+    /// `max(rest_speed_fraction × max_linear_m_s, rest_speed_min_m_s)` (defaults 0.15 and 0.05 m/s).
+    pub rest_speed_fraction: f64,
+    /// See `rest_speed_fraction`, m/s.
+    pub rest_speed_min_m_s: f64,
+    /// The robot's centre may come this close to an object's footprint, in units of its half
+    /// width (default 0.5: the body overlaps the footprint by at most half its width before
+    /// it counts as driving through it; the recovered centre is uncertain by a few cm).
+    pub min_clearance_half_widths: f64,
+}
+
+impl Default for Thresholds {
+    fn default() -> Self {
+        Self {
+            min_detected_fraction: 0.6,
+            max_gap_s: 1.0,
+            max_fit_rms_p90_px: 12.0,
+            limit_margin: 1.5,
+            accel_margin: 3.0,
+            rate_window_s: 0.5,
+            teleport_speed_factor: 3.0,
+            teleport_min_m: 0.25,
+            max_size_spread: 1.35,
+            max_size_median_error: 1.5,
+            min_camera_held_fraction: 0.8,
+            max_camera_rms_px: 3.0,
+            rest_speed_fraction: 0.15,
+            rest_speed_min_m_s: 0.05,
+            min_clearance_half_widths: 0.5,
+        }
+    }
+}
+
+/// Everything the checks look at.
+#[derive(Debug, Clone)]
+pub struct Evidence<'a> {
+    /// One entry per frame, in order.
+    pub frames: &'a [FrameEvidence],
+    /// The robot's limits.
+    pub limits: Limits,
+    /// Half the robot's body width, m.
+    pub half_width_m: f64,
+    /// Where the path must end, if known.
+    pub goal: Option<GoalRegion>,
+    /// The objects on the ground, if known.
+    pub obstacles: &'a [Footprint],
+}
+
+/// Which rule a check applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CheckKind {
+    /// The robot is detected in enough frames.
+    Coverage,
+    /// No long run of frames without the robot.
+    LongestGap,
+    /// The pose fit explains the boxes.
+    FitResidual,
+    /// Speed within the robot's limit.
+    Speed,
+    /// Yaw rate within the robot's limit.
+    YawRate,
+    /// Acceleration within the robot's limit.
+    Acceleration,
+    /// No jump between frames.
+    Teleport,
+    /// The robot keeps its size along the clip.
+    ApparentSize,
+    /// The camera-motion fit explains the background.
+    SceneStill,
+    /// The path ends in the goal region.
+    EndsAtGoal,
+    /// The robot is at rest at the end.
+    AtRest,
+    /// The path does not run through an object.
+    NoCollision,
+}
+
+/// One check's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Check {
+    /// The rule.
+    pub check: CheckKind,
+    /// What was measured.
+    pub figure: f64,
+    /// The bound it was held to.
+    pub threshold: f64,
+    /// The unit of both.
+    pub unit: &'static str,
+    /// Whether it passed.
+    pub passed: bool,
+    /// In words: what was measured, where, and the bound.
+    pub detail: String,
+}
+
+/// All checks and the verdict.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Verification {
+    /// Whether every check passed.
+    pub passed: bool,
+    /// The checks, in the order of [`CheckKind`].
+    pub checks: Vec<Check>,
+    /// The bounds used.
+    pub thresholds: Thresholds,
+}
+
+impl Verification {
+    /// The checks that failed.
+    pub fn failures(&self) -> impl Iterator<Item = &Check> {
+        self.checks.iter().filter(|c| !c.passed)
+    }
+
+    /// One line: "accepted (12 checks)" or the failed checks' details.
+    pub fn summary(&self) -> String {
+        if self.passed {
+            format!("accepted ({} checks passed)", self.checks.len())
+        } else {
+            let f: Vec<String> = self.failures().map(|c| c.detail.clone()).collect();
+            format!("rejected: {}", f.join("; "))
+        }
+    }
+}
+
+fn check(kind: CheckKind, figure: f64, threshold: f64, unit: &'static str, passed: bool, detail: String) -> Check {
+    Check { check: kind, figure, threshold, unit, passed: passed && figure.is_finite(), detail }
+}
+
+fn percentile(values: &mut [f64], q: f64) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let i = ((values.len() - 1) as f64 * q).round() as usize;
+    values.get(i).copied()
+}
+
+/// Index of the first frame at or after `t` (frames are in time order).
+fn index_at(frames: &[FrameEvidence], t: f64) -> usize {
+    frames.partition_point(|f| f.t_s < t)
+}
+
+/// Runs every check whose evidence is there.
+pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
+    let f = e.frames;
+    let mut checks = Vec::new();
+    if f.len() < 2 {
+        checks.push(check(CheckKind::Coverage, 0.0, th.min_detected_fraction, "fraction", false, format!("{} frames: too short to check", f.len())));
+        return Verification { passed: false, checks, thresholds: *th };
+    }
+    let dt = ((f[f.len() - 1].t_s - f[0].t_s) / (f.len() - 1) as f64).max(1e-6);
+
+    // Tracked through the clip.
+    let detected = f.iter().filter(|x| x.detected).count();
+    let frac = detected as f64 / f.len() as f64;
+    checks.push(check(
+        CheckKind::Coverage,
+        frac,
+        th.min_detected_fraction,
+        "fraction",
+        frac >= th.min_detected_fraction,
+        format!("robot detected in {detected} of {} frames ({:.0} %, at least {:.0} %)", f.len(), frac * 100.0, th.min_detected_fraction * 100.0),
+    ));
+    let (mut gap, mut longest, mut longest_end) = (0usize, 0usize, 0usize);
+    for (i, x) in f.iter().enumerate() {
+        gap = if x.detected { 0 } else { gap + 1 };
+        if gap > longest {
+            longest = gap;
+            longest_end = i;
+        }
+    }
+    let gap_s = longest as f64 * dt;
+    checks.push(check(
+        CheckKind::LongestGap,
+        gap_s,
+        th.max_gap_s,
+        "s",
+        gap_s <= th.max_gap_s,
+        if longest == 0 {
+            "no frame without the robot".to_string()
+        } else {
+            format!("longest run without the robot: frames {}..={} ({gap_s:.2} s, at most {:.2} s)", longest_end + 1 - longest, longest_end, th.max_gap_s)
+        },
+    ));
+    let mut fits: Vec<f64> = f.iter().filter_map(|x| x.fit_rms_px).filter(|v| v.is_finite()).collect();
+    if let Some(p90) = percentile(&mut fits, 0.9) {
+        checks.push(check(
+            CheckKind::FitResidual,
+            p90,
+            th.max_fit_rms_p90_px,
+            "px",
+            p90 <= th.max_fit_rms_p90_px,
+            format!("pose-fit residual, 90th percentile {p90:.1} px (at most {:.1} px)", th.max_fit_rms_p90_px),
+        ));
+    }
+
+    // Physically possible: rates over a window, on the smoothed track.
+    let w = ((th.rate_window_s / dt).round() as usize).max(1);
+    let (mut vmax, mut vmax_t, mut wmax, mut wmax_t) = (0.0f64, 0.0, 0.0f64, 0.0);
+    let mut speeds = Vec::with_capacity(f.len());
+    for i in 0..f.len().saturating_sub(w) {
+        let (a, b) = (&f[i], &f[i + w]);
+        let span = (b.t_s - a.t_s).max(1e-6);
+        let v = (b.x_m - a.x_m).hypot(b.y_m - a.y_m) / span;
+        let yaw = shared_types::geometry::wrap_angle_rad(b.yaw_rad - a.yaw_rad).abs() / span;
+        speeds.push((0.5 * (a.t_s + b.t_s), v));
+        if v > vmax {
+            (vmax, vmax_t) = (v, a.t_s);
+        }
+        if yaw > wmax {
+            (wmax, wmax_t) = (yaw, a.t_s);
+        }
+    }
+    let vlim = e.limits.max_linear_m_s * th.limit_margin;
+    checks.push(check(
+        CheckKind::Speed,
+        vmax,
+        vlim,
+        "m/s",
+        vmax <= vlim,
+        format!("top speed {vmax:.2} m/s at t = {vmax_t:.2} s (limit {:.2} m/s × {:.1})", e.limits.max_linear_m_s, th.limit_margin),
+    ));
+    let wlim = e.limits.max_angular_rad_s * th.limit_margin;
+    checks.push(check(
+        CheckKind::YawRate,
+        wmax,
+        wlim,
+        "rad/s",
+        wmax <= wlim,
+        format!("top yaw rate {wmax:.2} rad/s at t = {wmax_t:.2} s (limit {:.2} rad/s × {:.1})", e.limits.max_angular_rad_s, th.limit_margin),
+    ));
+    let (mut amax, mut amax_t) = (0.0f64, 0.0);
+    for i in 0..speeds.len().saturating_sub(w) {
+        let ((ta, va), (tb, vb)) = (speeds[i], speeds[i + w]);
+        let a = (vb - va).abs() / (tb - ta).max(1e-6);
+        if a > amax {
+            (amax, amax_t) = (a, ta);
+        }
+    }
+    let alim = e.limits.max_accel_m_s2 * th.accel_margin;
+    checks.push(check(
+        CheckKind::Acceleration,
+        amax,
+        alim,
+        "m/s2",
+        amax <= alim,
+        format!("top acceleration {amax:.2} m/s² at t = {amax_t:.2} s (limit {:.2} m/s² × {:.1})", e.limits.max_accel_m_s2, th.accel_margin),
+    ));
+    // Teleports: jumps between consecutive raw measurements.
+    let mut jump = (0.0f64, 0usize, 0.0f64);
+    let mut prev: Option<(usize, (f64, f64))> = None;
+    for (i, x) in f.iter().enumerate() {
+        if let Some(m) = x.measured_xy_m {
+            if let Some((j, p)) = prev {
+                let d = (m.0 - p.0).hypot(m.1 - p.1);
+                let allowed = (th.teleport_speed_factor * e.limits.max_linear_m_s * (i - j) as f64 * dt).max(th.teleport_min_m);
+                let excess = d / allowed;
+                if excess > jump.0 {
+                    jump = (excess, i, d);
+                }
+            }
+            prev = Some((i, m));
+        }
+    }
+    checks.push(check(
+        CheckKind::Teleport,
+        jump.0,
+        1.0,
+        "× allowed jump",
+        jump.0 <= 1.0,
+        format!(
+            "largest jump between measurements {:.2} m into frame {} ({:.2} × the allowed max(3 × top speed × Δt, {:.2} m))",
+            jump.2, jump.1, jump.0, th.teleport_min_m
+        ),
+    ));
+    let mut sizes: Vec<f64> = f.iter().filter(|x| x.detected).filter_map(|x| x.size_ratio).filter(|v| v.is_finite() && *v > 0.0).collect();
+    if sizes.len() >= 4 {
+        let med = percentile(&mut sizes, 0.5).unwrap_or(1.0);
+        let spread = percentile(&mut sizes, 0.9).unwrap_or(1.0) / percentile(&mut sizes, 0.1).unwrap_or(1.0).max(1e-6);
+        let med_err = med.max(1.0 / med.max(1e-6));
+        let ok = spread <= th.max_size_spread && med_err <= th.max_size_median_error;
+        checks.push(check(
+            CheckKind::ApparentSize,
+            spread,
+            th.max_size_spread,
+            "ratio",
+            ok,
+            format!(
+                "apparent size against the body box: median {med:.2} (within 1/{m:.2}..{m:.2}), 90th/10th percentile {spread:.2} (at most {:.2})",
+                th.max_size_spread,
+                m = th.max_size_median_error
+            ),
+        ));
+    }
+
+    // The scene holds still.
+    let held = f.iter().filter(|x| x.camera_held).count() as f64 / f.len() as f64;
+    let mut rms: Vec<f64> = f.iter().filter_map(|x| x.camera_rms_px).filter(|v| v.is_finite() && *v > 0.0).collect();
+    let med_rms = percentile(&mut rms, 0.5).unwrap_or(0.0);
+    checks.push(check(
+        CheckKind::SceneStill,
+        held,
+        th.min_camera_held_fraction,
+        "fraction",
+        held >= th.min_camera_held_fraction && med_rms <= th.max_camera_rms_px,
+        format!(
+            "camera-motion fit held in {:.0} % of frames (at least {:.0} %), median reprojection {med_rms:.2} px (at most {:.1} px)",
+            held * 100.0,
+            th.min_camera_held_fraction * 100.0,
+            th.max_camera_rms_px
+        ),
+    ));
+
+    // It does what was asked.
+    let last = f[f.len() - 1];
+    if let Some(g) = e.goal {
+        let d = (last.x_m - g.x_m).hypot(last.y_m - g.y_m);
+        checks.push(check(
+            CheckKind::EndsAtGoal,
+            d,
+            g.radius_m,
+            "m",
+            d <= g.radius_m,
+            format!("path ends {d:.2} m from the goal ({:.2}, {:.2}) (within {:.2} m)", g.x_m, g.y_m, g.radius_m),
+        ));
+    }
+    let from = index_at(f, last.t_s - th.rate_window_s).min(f.len() - 2);
+    let tail = &f[from..];
+    let span = (last.t_s - tail[0].t_s).max(dt);
+    let end_speed = (last.x_m - tail[0].x_m).hypot(last.y_m - tail[0].y_m) / span;
+    let rest = (th.rest_speed_fraction * e.limits.max_linear_m_s).max(th.rest_speed_min_m_s);
+    checks.push(check(
+        CheckKind::AtRest,
+        end_speed,
+        rest,
+        "m/s",
+        end_speed <= rest,
+        format!("mean speed over the last {:.1} s: {end_speed:.2} m/s (at most {rest:.2} m/s)", th.rate_window_s),
+    ));
+    if !e.obstacles.is_empty() {
+        let mut worst = (f64::INFINITY, "", 0usize);
+        for (i, x) in f.iter().enumerate() {
+            for o in e.obstacles {
+                let d = o.signed_distance(x.x_m, x.y_m);
+                if d < worst.0 {
+                    worst = (d, o.name(), i);
+                }
+            }
+        }
+        let need = th.min_clearance_half_widths * e.half_width_m;
+        checks.push(check(
+            CheckKind::NoCollision,
+            worst.0,
+            need,
+            "m",
+            worst.0 >= need,
+            format!(
+                "closest approach of the robot's centre to an object: {:.2} m from {} at frame {} (at least {need:.2} m: {:.1} × half width)",
+                worst.0, worst.1, worst.2, th.min_clearance_half_widths
+            ),
+        ));
+    }
+    let passed = checks.iter().all(|c| c.passed);
+    Verification { passed, checks, thresholds: *th }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::panic)]
+    use super::*;
+
+    const LIMITS: Limits = Limits { max_linear_m_s: 1.0, max_angular_rad_s: 2.0, max_accel_m_s2: 0.8 };
+
+    /// A clean straight drive: 2 m in 4 s with smooth ramps, then rest, at 16 fps.
+    fn good() -> Vec<FrameEvidence> {
+        (0..93)
+            .map(|i| {
+                let t = i as f64 / 16.0;
+                let s = (t / 4.5).min(1.0);
+                let x = 2.0 * (3.0 * s * s - 2.0 * s * s * s);
+                FrameEvidence {
+                    t_s: t,
+                    x_m: x,
+                    y_m: 0.0,
+                    yaw_rad: 0.0,
+                    measured_xy_m: Some((x + 0.005 * ((i * 7) % 3) as f64, 0.0)),
+                    detected: true,
+                    fit_rms_px: Some(2.0),
+                    size_ratio: Some(1.0 + 0.02 * ((i % 5) as f64 - 2.0)),
+                    camera_held: true,
+                    camera_rms_px: Some(0.8),
+                }
+            })
+            .collect()
+    }
+
+    fn run(frames: &[FrameEvidence], goal: Option<GoalRegion>, obstacles: &[Footprint]) -> Verification {
+        verify(&Evidence { frames, limits: LIMITS, half_width_m: 0.22, goal, obstacles }, &Thresholds::default())
+    }
+
+    fn failed(v: &Verification) -> Vec<CheckKind> {
+        v.failures().map(|c| c.check).collect()
+    }
+
+    const GOAL: GoalRegion = GoalRegion { x_m: 2.0, y_m: 0.0, radius_m: 0.15 };
+
+    #[test]
+    fn a_good_dream_passes_every_check() {
+        let box_far = Footprint::Polygon { name: "red box".into(), corners: vec![(1.0, 1.0), (1.4, 1.0), (1.4, 1.4), (1.0, 1.4)] };
+        let v = run(&good(), Some(GOAL), &[box_far]);
+        assert!(v.passed, "{}", v.summary());
+        assert_eq!(v.checks.len(), 12);
+    }
+
+    #[test]
+    fn each_fault_fails_the_check_meant_for_it() {
+        // Stops short.
+        let mut f = good();
+        f.iter_mut().for_each(|x| x.x_m *= 0.5);
+        assert_eq!(failed(&run(&f, Some(GOAL), &[])), [CheckKind::EndsAtGoal]);
+        // Teleports: the measurement jumps 0.8 m at frame 40 and stays.
+        let mut f = good();
+        for x in &mut f[40..] {
+            if let Some(m) = x.measured_xy_m.as_mut() {
+                m.1 += 0.8;
+            }
+        }
+        assert!(failed(&run(&f, None, &[])).contains(&CheckKind::Teleport));
+        // Grows: the size ratio climbs to 1.6 along the clip.
+        let mut f = good();
+        f.iter_mut().enumerate().for_each(|(i, x)| x.size_ratio = Some(1.0 + 0.6 * i as f64 / 92.0));
+        assert_eq!(failed(&run(&f, None, &[])), [CheckKind::ApparentSize]);
+        // Vanishes for 2 s.
+        let mut f = good();
+        for x in &mut f[30..62] {
+            x.detected = false;
+        }
+        assert!(failed(&run(&f, None, &[])).contains(&CheckKind::LongestGap));
+        // Camera shake: the camera-motion fit loses half the frames.
+        let mut f = good();
+        f.iter_mut().step_by(2).for_each(|x| x.camera_held = false);
+        assert_eq!(failed(&run(&f, None, &[])), [CheckKind::SceneStill]);
+        // Drives through an obstacle on the way.
+        let through = Footprint::Circle { name: "green cylinder".into(), x_m: 1.0, y_m: 0.05, radius_m: 0.2 };
+        let v = run(&good(), Some(GOAL), &[through]);
+        assert_eq!(failed(&v), [CheckKind::NoCollision]);
+        assert!(v.summary().contains("green cylinder"), "{}", v.summary());
+        // Too fast for this robot: the same path in a quarter of the time.
+        let mut f = good();
+        f.iter_mut().for_each(|x| x.t_s /= 4.0);
+        assert!(failed(&run(&f, None, &[])).contains(&CheckKind::Speed));
+        // Still moving at the end.
+        let mut f = good();
+        f.iter_mut().enumerate().for_each(|(i, x)| x.x_m = 0.025 * i as f64);
+        assert!(failed(&run(&f, None, &[])).contains(&CheckKind::AtRest));
+    }
+
+    #[test]
+    fn signed_distance_to_footprints() {
+        let sq = Footprint::Polygon { name: "b".into(), corners: vec![(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)] };
+        assert!((sq.signed_distance(0.5, 0.5) + 0.5).abs() < 1e-12);
+        assert!((sq.signed_distance(2.0, 0.5) - 1.0).abs() < 1e-12);
+        let c = Footprint::Circle { name: "c".into(), x_m: 0.0, y_m: 0.0, radius_m: 1.0 };
+        assert!((c.signed_distance(3.0, 4.0) - 4.0).abs() < 1e-12);
+    }
+}
