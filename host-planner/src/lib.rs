@@ -1,6 +1,7 @@
 //! # host-planner
 //!
-//! The DreamToNav planner library and the `dreamtonav` CLI:
+//! The DreamToNav planner library (the `dreamtonav` CLI in `src/cli/` only turns command lines
+//! into the requests of [`pipeline`], [`execute`] and [`link`]):
 //!
 //! * [`geometry`] — camera model, plan frame, homography and RANSAC, IPPE PnP, the
 //!   ground-constrained robot pose (pure code over nalgebra, no I/O);
@@ -21,8 +22,11 @@
 //! * [`cancel`] — the [`cancel::CancelToken`] that Ctrl-C sets and long stages poll;
 //! * [`trajectory`] — the robot's per-frame ground position (ground fit or the paper's IPPE),
 //!   through each frame's camera, filtered, smoothed, with heading and gap handling;
-//! * [`pipeline`] — video → detections → camera motion → trajectory → Plan → outputs, and the
-//!   `plan`/`extract`/`demo` subcommands;
+//! * [`pipeline`] — the stages: refine → dream → extract, the extraction as detect + camera
+//!   motion → robot trajectory → plan → outputs and report ([`pipeline::extract()`]), and the
+//!   whole run from a scene photo ([`pipeline::from_scene::plan_from_scene`]);
+//! * [`execute`] — a plan run on a simulated robot with the `dtn-robot` binary
+//!   (`demo --execute`): rig, run, score;
 //! * [`report`] — the output folder: plan.json/plan.bin, trajectory.csv, overlay, annotated
 //!   video, plot, report.json, written atomically;
 //! * [`path`] — from a recovered ground trajectory to the wire plan (resampling, smoothing,

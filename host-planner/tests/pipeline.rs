@@ -117,8 +117,7 @@ fn run(dir: &Path, camera_file: &Path, robot_file: &Path, boxes: &Path, out: &Pa
         goal_tolerance_m: 0.05,
         plan_id: 7,
         created_unix_ms: 1_765_000_000_000,
-        extra_report: Default::default(),
-        extra_timings: Vec::new(),
+        dreamed: None,
         cancel: &cancel,
         progress: &mut progress,
     })

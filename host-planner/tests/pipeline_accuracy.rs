@@ -61,8 +61,7 @@ fn run(case: &Path, detections: DetectionSource) -> ExtractOutcome {
         goal_tolerance_m: 0.05,
         plan_id: 1,
         created_unix_ms: 0,
-        extra_report: Default::default(),
-        extra_timings: Vec::new(),
+        dreamed: None,
         cancel: &cancel,
         progress: &mut progress,
     })

@@ -13,7 +13,9 @@
 //! assert!(out.contains("listen = \"127.0.0.1:9\""));
 //! ```
 
-use toml_edit::{DocumentMut, Item, Table};
+use toml_edit::{value, DocumentMut, Item, Table};
+
+use crate::robot::{DriverConfig, DriverProtocol, Go1StateCrc};
 
 /// Why an edit failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -30,6 +32,9 @@ pub enum EditError {
     /// A replacement text does not hold the section it is to replace.
     #[error("the replacement text has no [{0}] section")]
     MissingSection(String),
+    /// A value cannot be written as TOML text (a path that is not UTF-8).
+    #[error("{0} is not UTF-8 text")]
+    NotText(String),
 }
 
 /// A TOML document being edited.
@@ -95,6 +100,48 @@ impl TomlEdit {
         Ok(())
     }
 
+    /// Replaces the `[driver]` section with `driver`: its protocol, `dry_run` and every field
+    /// that protocol takes, under the names the robot file's schema gives them
+    /// ([`crate::robot::DriverConfig`]). A typed driver for a derived copy (a simulated run's,
+    /// a test rig's) instead of a section written by hand.
+    pub fn set_driver(&mut self, driver: &DriverConfig) -> Result<(), EditError> {
+        let mut t = Table::new();
+        t["protocol"] = value(driver.protocol.as_str());
+        t["dry_run"] = value(driver.dry_run);
+        match &driver.protocol {
+            DriverProtocol::OdriveCan(c) => {
+                t["interface"] = value(c.interface.as_str());
+                t["left_node_id"] = value(i64::from(c.left_node_id));
+                t["right_node_id"] = value(i64::from(c.right_node_id));
+            }
+            DriverProtocol::AgilexCan(c) => {
+                t["interface"] = value(c.interface.as_str());
+                t["odometry_left_sign"] = value(c.odometry_left_sign);
+                t["odometry_right_sign"] = value(c.odometry_right_sign);
+                t["command_rate_hz"] = value(c.command_rate_hz);
+            }
+            DriverProtocol::OdriveSerial(c) => {
+                let device = c.device.to_str().ok_or_else(|| EditError::NotText(format!("driver.device {}", c.device.display())))?;
+                t["device"] = value(device);
+                t["baud"] = value(i64::from(c.baud));
+                t["left_axis"] = value(i64::from(c.left_axis));
+                t["right_axis"] = value(i64::from(c.right_axis));
+                t["checksum"] = value(c.checksum);
+            }
+            DriverProtocol::UnitreeGo1Udp(c) => {
+                t["local_addr"] = value(c.local_addr.to_string());
+                t["robot_addr"] = value(c.robot_addr.to_string());
+                t["state_crc"] = value(match c.state_crc {
+                    Go1StateCrc::Sdk => "sdk",
+                    Go1StateCrc::Plain => "plain",
+                    Go1StateCrc::None => "none",
+                });
+            }
+        }
+        self.doc["driver"] = Item::Table(t);
+        Ok(())
+    }
+
     /// The edited text.
     pub fn finish(self) -> String {
         self.doc.to_string()
@@ -125,6 +172,29 @@ mod tests {
         let mut e = TomlEdit::parse("[a]\nlisten = 1\n[network]\nlisten = 2\n").unwrap();
         e.set_f64("network.listen", 3.0).unwrap();
         assert_eq!(e.finish(), "[a]\nlisten = 1\n[network]\nlisten = 3.0\n");
+    }
+
+    #[test]
+    fn a_typed_driver_reads_back_as_itself() {
+        use crate::robot::{OdriveSerial, UnitreeGo1Udp};
+        use crate::RobotConfig;
+        let serial = DriverProtocol::OdriveSerial(OdriveSerial { device: "/tmp/odrive-tty".into(), baud: 115_200, left_axis: 0, right_axis: 1, checksum: true });
+        let go1 = DriverProtocol::UnitreeGo1Udp(UnitreeGo1Udp { local_addr: "127.0.0.1:9001".parse().unwrap(), robot_addr: "127.0.0.1:9002".parse().unwrap(), state_crc: Go1StateCrc::Sdk });
+        // Every shipped profile's own driver, and the loopback drivers of `demo --execute`,
+        // written into a profile of the matching kind, load back unchanged.
+        let mut cases: Vec<(&str, DriverConfig)> = crate::profiles::ROBOTS
+            .iter()
+            .map(|(name, text)| (*text, RobotConfig::from_toml_str(text, name).unwrap().driver))
+            .collect();
+        cases.push((crate::profiles::ROBOT_UGV_ODRIVE, DriverConfig { dry_run: false, protocol: serial }));
+        cases.push((crate::profiles::ROBOT_GO1, DriverConfig { dry_run: true, protocol: go1 }));
+        for (text, driver) in cases {
+            let mut e = TomlEdit::parse(text).unwrap();
+            e.set_driver(&driver).unwrap();
+            let out = e.finish();
+            let back = RobotConfig::from_toml_str(&out, "edited.toml").unwrap_or_else(|err| panic!("{err}\n{out}"));
+            assert_eq!(back.driver, driver, "{out}");
+        }
     }
 
     #[test]

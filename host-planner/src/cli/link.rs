@@ -1,12 +1,18 @@
 //! `send`, `watch`, `stop`, `cancel`, `ping`: the robot link subcommands.
+//!
+//! In: the robot's address, the key file, a sender id, a timeout (and a plan file for `send`).
+//! Out: the robot's answers on stdout; exit codes ([`exit_code`]): 0 ok (accepted, pong, plan
+//! reached), 3 a key or plan file that cannot be used, 8 a watched plan that ended without
+//! reaching the goal, 9 the robot refused (the reason is printed), 10 no connection or no
+//! answer in time.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::Context;
 use host_planner::link::plan_file::PlanFile;
-use host_planner::link::{RobotLink, load_key};
+use host_planner::link::{LinkError, RobotLink, load_key};
+use host_planner::pipeline::exit_code;
 use shared_types::names::PlanId;
 use shared_types::robot_to_planner::{Ack, AckResult, Status};
 use shared_types::state::FollowState;
@@ -24,8 +30,8 @@ pub struct RobotArgs {
     /// This planner's sender id.
     #[arg(long, default_value_t = 1)]
     pub sender: u32,
-    /// Seconds to wait for the connection and each answer.
-    #[arg(long, default_value_t = 5.0)]
+    /// Seconds to wait for the connection and each answer (0.1 to 3600).
+    #[arg(long, default_value_t = 5.0, value_parser = super::args::timeout_s)]
     pub timeout_s: f64,
 }
 
@@ -67,9 +73,35 @@ pub struct CancelArgs {
     pub plan_id: u32,
 }
 
-fn connect(a: &RobotArgs) -> anyhow::Result<(RobotLink, Duration)> {
+/// A failed subcommand: its exit code and message.
+pub struct Failure {
+    code: u8,
+    message: String,
+}
+
+impl Failure {
+    /// Prints the message; the exit code.
+    pub fn report(self) -> ExitCode {
+        eprintln!("dreamtonav: error: {}", self.message);
+        ExitCode::from(self.code)
+    }
+}
+
+impl From<LinkError> for Failure {
+    fn from(e: LinkError) -> Self {
+        let code = match &e {
+            LinkError::KeyFile { .. } | LinkError::Key { .. } => exit_code::BAD_INPUT,
+            LinkError::Refused(_) => exit_code::ROBOT_REFUSED,
+            LinkError::Connect { .. } | LinkError::Io(_) | LinkError::Closed | LinkError::Timeout(_) | LinkError::Frame(_) => exit_code::LINK_FAILED,
+        };
+        Self { code, message: e.to_string() }
+    }
+}
+
+fn connect(a: &RobotArgs) -> Result<(RobotLink, Duration), Failure> {
     let key = load_key(&a.key)?;
-    let t = Duration::from_secs_f64(a.timeout_s.clamp(0.1, 3600.0));
+    // `--timeout-s` is checked by its parser (finite, within its range).
+    let t = Duration::from_secs_f64(a.timeout_s);
     let link = RobotLink::connect(&a.robot, key, SenderId(a.sender), t)?;
     Ok((link, t))
 }
@@ -86,7 +118,7 @@ fn print_ack(what: &str, ack: &Ack) -> ExitCode {
         AckResult::Refused(reason) => {
             println!("{what}: REFUSED: {reason}");
             println!("  reason: {reason:?}");
-            ExitCode::from(2)
+            ExitCode::from(exit_code::ROBOT_REFUSED)
         }
     }
 }
@@ -108,11 +140,11 @@ fn status_line(s: &Status) -> String {
     )
 }
 
-fn watch_loop(link: &mut RobotLink, timeout: Duration, count: Option<u64>, until_done: Option<PlanId>) -> anyhow::Result<ExitCode> {
+fn watch_loop(link: &mut RobotLink, timeout: Duration, count: Option<u64>, until_done: Option<PlanId>) -> Result<ExitCode, Failure> {
     let mut n = 0u64;
     let mut seen_following = false;
     loop {
-        let s = link.next_status(timeout.max(Duration::from_secs(2))).context("waiting for status")?;
+        let s = link.next_status(timeout.max(Duration::from_secs(2))).map_err(|e| Failure::from(e).context("waiting for status"))?;
         println!("{}", status_line(&s));
         n += 1;
         if count.is_some_and(|c| n >= c) {
@@ -125,16 +157,24 @@ fn watch_loop(link: &mut RobotLink, timeout: Duration, count: Option<u64>, until
             let ended = matches!(s.state, FollowState::Reached | FollowState::Aborted | FollowState::Stopped | FollowState::Fault);
             if s.plan_id == Some(id) && ended && (seen_following || n > 5) {
                 println!("plan {}: {:?}", id.0, s.state);
-                return Ok(if s.state == FollowState::Reached { ExitCode::SUCCESS } else { ExitCode::from(3) });
+                return Ok(if s.state == FollowState::Reached { ExitCode::SUCCESS } else { ExitCode::from(exit_code::EXECUTION_FAILED) });
             }
         }
     }
 }
 
+impl Failure {
+    fn context(self, what: &str) -> Self {
+        Self { code: self.code, message: format!("{what}: {}", self.message) }
+    }
+}
+
 /// `dreamtonav send`.
-pub fn send(a: &SendArgs) -> anyhow::Result<ExitCode> {
+pub fn send(a: &SendArgs) -> Result<ExitCode, Failure> {
     let file = a.plan.display().to_string();
-    let plan = PlanFile::load(&a.plan)?.to_plan(&file)?;
+    let plan = PlanFile::load(&a.plan)
+        .and_then(|p| p.to_plan(&file))
+        .map_err(|e| Failure { code: exit_code::BAD_INPUT, message: e.to_string() })?;
     println!(
         "{file}: {} for {}, {} waypoints, {:.2} m, max {:.2} m/s",
         plan.plan_id,
@@ -153,27 +193,32 @@ pub fn send(a: &SendArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// `dreamtonav watch`.
-pub fn watch(a: &WatchArgs) -> anyhow::Result<ExitCode> {
+pub fn watch(a: &WatchArgs) -> Result<ExitCode, Failure> {
     let (mut link, t) = connect(&a.robot)?;
     watch_loop(&mut link, t, a.count, a.until_done.map(PlanId))
 }
 
 /// `dreamtonav stop`.
-pub fn stop(a: &RobotArgs) -> anyhow::Result<ExitCode> {
+pub fn stop(a: &RobotArgs) -> Result<ExitCode, Failure> {
     let (mut link, t) = connect(a)?;
     Ok(print_ack("stop", &link.stop(t)?))
 }
 
 /// `dreamtonav cancel`.
-pub fn cancel(a: &CancelArgs) -> anyhow::Result<ExitCode> {
+pub fn cancel(a: &CancelArgs) -> Result<ExitCode, Failure> {
     let (mut link, t) = connect(&a.robot)?;
     Ok(print_ack("cancel", &link.cancel(PlanId(a.plan_id), t)?))
 }
 
-/// `dreamtonav ping`.
-pub fn ping(a: &RobotArgs) -> anyhow::Result<ExitCode> {
+/// `dreamtonav ping`: the round trip, or the robot's refusal (its Ack and reason).
+pub fn ping(a: &RobotArgs) -> Result<ExitCode, Failure> {
     let (mut link, t) = connect(a)?;
-    let (pong, rtt) = link.ping(0x5eed, t)?;
-    println!("pong: round trip {:.3} ms, gateway up {:.1} s", rtt.as_secs_f64() * 1e3, pong.uptime_ms as f64 / 1e3);
-    Ok(ExitCode::SUCCESS)
+    match link.ping(0x5eed, t) {
+        Ok((pong, rtt)) => {
+            println!("pong: round trip {:.3} ms, gateway up {:.1} s", rtt.as_secs_f64() * 1e3, pong.uptime_ms as f64 / 1e3);
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(LinkError::Refused(ack)) => Ok(print_ack("ping", &ack)),
+        Err(e) => Err(e.into()),
+    }
 }

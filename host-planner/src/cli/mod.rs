@@ -1,15 +1,46 @@
-//! The `dreamtonav` subcommands. One module per group; each exposes an `Args` struct and a
-//! `run(&Args) -> anyhow::Result<ExitCode>`.
+//! The `dreamtonav` subcommands: every subcommand's arguments and its `run` live here, one
+//! module per subcommand or group; the work itself is the library's
+//! ([`host_planner::pipeline::from_scene::plan_from_scene`], [`host_planner::pipeline::extract`],
+//! [`host_planner::execute`], [`host_planner::link`]).
+//!
+//! | module | subcommands |
+//! |---|---|
+//! | [`plan`] | `plan` |
+//! | [`extract`] | `extract` |
+//! | [`demo`] | `demo` (and `demo --execute`) |
+//! | [`link`] | `send`, `watch`, `stop`, `cancel`, `ping` |
+//! | [`args`] | the options several share, and the parsers that check a flag's range |
+//! | [`output`] | progress, outcome and error printing |
 
+mod args;
+mod demo;
+mod extract;
 mod link;
+mod output;
+mod plan;
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+/// The exit codes, as `dreamtonav --help` lists them ([`host_planner::pipeline::exit_code`]).
+const EXIT_CODES: &str = "\
+Exit codes:
+  0    ok
+  2    usage: a bad command line, or a flag's value out of its range
+  3    bad input: a robot, camera, plan or key file, the video, the scene image
+  4    extraction failed (robot never found, long gaps, path too short)
+  5    missing ffmpeg, ONNX Runtime or the detector model
+  6    the refiner or dreamer failed
+  7    the output folder is not writable
+  8    the plan did not reach its goal (demo --execute, send --watch, watch --until-done)
+  9    the robot refused (send, stop, cancel, ping; the reason is printed)
+  10   no connection to the robot, or no answer in time
+  130  cancelled (Ctrl-C)";
+
 /// DreamToNav: language-driven robot navigation from generated video.
 #[derive(Debug, Parser)]
-#[command(name = "dreamtonav", version, about, propagate_version = true)]
+#[command(name = "dreamtonav", version, about, propagate_version = true, after_help = EXIT_CODES)]
 pub struct Cli {
     /// The subcommand.
     #[command(subcommand)]
@@ -20,11 +51,11 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// The whole pipeline: scene image + command → refine → dream → extract → plan and reports.
-    Plan(host_planner::pipeline::cli::PlanArgs),
+    Plan(plan::PlanArgs),
     /// A plan from a video made elsewhere (e.g. by Cosmos on a GPU server).
-    Extract(host_planner::pipeline::cli::ExtractArgs),
+    Extract(extract::ExtractArgs),
     /// `plan` on a shipped example with the offline built-in backends; says where the outputs are.
-    Demo(host_planner::pipeline::cli::DemoArgs),
+    Demo(demo::DemoArgs),
     /// Send a plan file (JSON) to a robot and print its acknowledgement or refusal reason.
     Send(link::SendArgs),
     /// Print the robot's live status and progress.
@@ -33,22 +64,23 @@ pub enum Command {
     Stop(link::RobotArgs),
     /// Cancel a plan.
     Cancel(link::CancelArgs),
-    /// Check the link: ping the robot and print the round trip.
+    /// Check the link: ping the robot and print the round trip (or its refusal).
     Ping(link::RobotArgs),
 }
 
 impl Command {
-    /// Runs the subcommand.
-    pub fn run(&self) -> anyhow::Result<ExitCode> {
-        match self {
-            Command::Plan(a) => host_planner::pipeline::cli::run_plan(a),
-            Command::Extract(a) => host_planner::pipeline::cli::run_extract(a),
-            Command::Demo(a) => host_planner::pipeline::cli::run_demo(a),
+    /// Runs the subcommand; its exit code.
+    pub fn run(&self) -> ExitCode {
+        let linked = match self {
+            Command::Plan(a) => return plan::run(a),
+            Command::Extract(a) => return extract::run(a),
+            Command::Demo(a) => return demo::run(a),
             Command::Send(a) => link::send(a),
             Command::Watch(a) => link::watch(a),
             Command::Stop(a) => link::stop(a),
             Command::Cancel(a) => link::cancel(a),
             Command::Ping(a) => link::ping(a),
-        }
+        };
+        linked.unwrap_or_else(link::Failure::report)
     }
 }

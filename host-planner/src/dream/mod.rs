@@ -250,6 +250,37 @@ impl DreamError {
     }
 }
 
+/// The dreamer backends [`backend_by_name`] knows, as named on the command line.
+pub const BACKENDS: [&str; 3] = ["builtin", "cosmos", "cosmos-http"];
+
+/// Why [`backend_by_name`] could not make a dreamer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BackendError {
+    /// No backend has this name.
+    #[error("--dreamer {name}: unknown backend (builtin, cosmos or cosmos-http)")]
+    Unknown {
+        /// The name asked for.
+        name: String,
+    },
+    /// The backend's options are unusable.
+    #[error(transparent)]
+    Setup(#[from] DreamError),
+}
+
+/// The dreamer called `name` ([`BACKENDS`]) with its `key=value` options: `builtin` (offline),
+/// `cosmos` (a local Cosmos-Predict 2.5 checkout, [`cosmos::CosmosCommandConfig::with_options`])
+/// or `cosmos-http` (a NIM-style server, [`cosmos::CosmosHttpConfig::with_options`]).
+pub fn backend_by_name(name: &str, options: &[String]) -> Result<Box<dyn Dreamer>, BackendError> {
+    use builtin::{BuiltinDreamer, BuiltinDreamerConfig};
+    use cosmos::{CosmosCommandConfig, CosmosCommandDreamer, CosmosHttpConfig, CosmosHttpDreamer};
+    match name {
+        "builtin" => Ok(Box::new(BuiltinDreamer::new(BuiltinDreamerConfig::default()))),
+        "cosmos" => Ok(Box::new(CosmosCommandDreamer::new(CosmosCommandConfig::default().with_options(options)?)?)),
+        "cosmos-http" => Ok(Box::new(CosmosHttpDreamer::new(CosmosHttpConfig::default().with_options(options)?)?)),
+        other => Err(BackendError::Unknown { name: other.to_string() }),
+    }
+}
+
 /// A dreaming backend.
 pub trait Dreamer {
     /// Backend name, as used on the command line (`"cosmos"`, `"builtin"`).

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use shared_types::planner_to_robot::{Cancel, Ping, Plan, PlannerMessage, Stop};
 use shared_types::names::PlanId;
-use shared_types::robot_to_planner::{Ack, Pong, RobotMessage, Status};
+use shared_types::robot_to_planner::{Ack, AckResult, Pong, RobotMessage, Status};
 use shared_types::wire::{
     AuthKey, FrameError, HEADER_LEN, KeyError, MAX_FRAME_LEN, ReplayGuard, SenderId, SequenceCounter,
     frame_len_from_header,
@@ -68,6 +68,17 @@ pub enum LinkError {
     /// A frame could not be encoded or the robot's frame could not be decoded.
     #[error("frame: {0}")]
     Frame(#[from] FrameError),
+    /// The robot answered a request that has no acknowledgement of its own (a ping) with a
+    /// refusal: its [`Ack`], with the reason.
+    #[error("the robot refused the frame: {}", refusal(.0))]
+    Refused(Ack),
+}
+
+fn refusal(ack: &Ack) -> String {
+    match ack.result {
+        AckResult::Refused(reason) => reason.to_string(),
+        AckResult::Accepted => "accepted".to_string(),
+    }
 }
 
 /// Reads a hex key file (whitespace ignored), as the robot's `network.key_file`.
@@ -194,15 +205,17 @@ impl RobotLink {
         self.request(&PlannerMessage::Stop(Stop {}), timeout)
     }
 
-    /// Pings; the pong and the round-trip time.
+    /// Pings; the pong and the round-trip time. A robot that refuses the ping (a replayed or
+    /// old sequence number, a bad tag) answers with an [`Ack`] instead: [`LinkError::Refused`].
     pub fn ping(&mut self, nonce: u64, timeout: Duration) -> Result<(Pong, Duration), LinkError> {
         let t0 = Instant::now();
-        self.send(&PlannerMessage::Ping(Ping { nonce }))?;
+        let seq = self.send(&PlannerMessage::Ping(Ping { nonce }))?;
         let deadline = t0 + timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.recv(left)? {
                 Some(RobotMessage::Pong(p)) if p.nonce == nonce => return Ok((p, t0.elapsed())),
+                Some(RobotMessage::Ack(a)) if (a.acked_seq == seq || a.acked_seq == 0) && matches!(a.result, AckResult::Refused(_)) => return Err(LinkError::Refused(a)),
                 Some(RobotMessage::Status(s)) => self.keep_status(s),
                 Some(_) => {}
                 None => return Err(LinkError::Timeout(timeout)),

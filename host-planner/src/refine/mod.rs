@@ -349,6 +349,36 @@ pub enum RefineError {
     },
 }
 
+/// The refiner backends [`backend_by_name`] knows, as named on the command line.
+pub const BACKENDS: [&str; 2] = ["builtin", "openai"];
+
+/// Why [`backend_by_name`] could not make a refiner.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BackendError {
+    /// No backend has this name.
+    #[error("--refiner {name}: unknown backend (builtin or openai)")]
+    Unknown {
+        /// The name asked for.
+        name: String,
+    },
+    /// The backend's options are unusable.
+    #[error(transparent)]
+    Setup(#[from] RefineError),
+}
+
+/// The refiner called `name` ([`BACKENDS`]) with its `key=value` options: `builtin` (offline;
+/// it finds the robot in the scene with `detector`, the same detector the extraction uses) or
+/// `openai` (a VLM behind an OpenAI-compatible server, [`openai::OpenAiConfig::with_options`]).
+pub fn backend_by_name(name: &str, options: &[String], detector: &crate::detect::DetectorConfig) -> Result<Box<dyn Refiner>, BackendError> {
+    use builtin::{BuiltinRefiner, BuiltinRefinerConfig};
+    use openai::{OpenAiConfig, OpenAiRefiner};
+    match name {
+        "builtin" => Ok(Box::new(BuiltinRefiner::new(BuiltinRefinerConfig { detector: Some(detector.clone()), ..BuiltinRefinerConfig::default() }))),
+        "openai" => Ok(Box::new(OpenAiRefiner::new(OpenAiConfig::default().with_options(options)?)?)),
+        other => Err(BackendError::Unknown { name: other.to_string() }),
+    }
+}
+
 /// A refinement backend.
 ///
 /// Implementations must be deterministic for a fixed request where their model allows it

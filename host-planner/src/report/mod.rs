@@ -139,6 +139,30 @@ pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     f.sync_all().map_err(|e| io_err(path, e))
 }
 
+/// Writes `bytes` to a new file beside `path` and renames it over `path`, so that a reader sees
+/// the old file or the new one, never a part.
+pub fn replace_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
+    let name = path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{name}.partial-{}", std::process::id()));
+    write_bytes(&tmp, bytes)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io_err(path, e)
+    })
+}
+
+/// Checks that `out` can be written (creating it when missing): a run fails here, before any
+/// backend spends time, rather than at its first output.
+pub fn check_writable(out: &Path) -> Result<(), ReportError> {
+    std::fs::create_dir_all(out).map_err(|e| io_err(out, e))?;
+    let probe = out.join(format!(".dreamtonav-write-check-{}", std::process::id()));
+    write_bytes(&probe, b"").map_err(|e| match e {
+        ReportError::Io { message, .. } => ReportError::Io { path: out.to_path_buf(), message: format!("the output folder is not writable: {message}") },
+        other => other,
+    })?;
+    std::fs::remove_file(&probe).map_err(|e| io_err(&probe, e))
+}
+
 /// `trajectory.csv`: header `frame,t,x,y,yaw`, one row per point.
 pub fn trajectory_csv(points: &[TrajectoryPoint]) -> String {
     let mut s = String::from("frame,t,x,y,yaw\n");

@@ -1,0 +1,117 @@
+//! `dreamtonav plan`: the whole pipeline from a scene photo and a command.
+//!
+//! In: the photo, the command, the robot and camera files, the backends by name with their
+//! options, the detector and extraction options. Out: the output folder of
+//! [`host_planner::pipeline::from_scene::plan_from_scene`] and the outcome on stdout; exit codes
+//! as [`host_planner::pipeline::exit_code`].
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use host_planner::camera_motion::CameraMotionConfig;
+use host_planner::dream::cache::DreamCache;
+use host_planner::pipeline::from_scene::{plan_from_scene, BackendChoice, ExtractSettings, PlanRequest};
+use host_planner::pipeline::{exit_code, ExtractOutcome};
+use host_planner::trajectory::TrajectoryConfig;
+
+use super::args::{DetectorArgs, ExtractionArgs};
+use super::extract::load_robot_and_camera;
+use super::output::{fail, note, now_ms, print_outcome, signal_cancel_token, Progress};
+
+/// `dreamtonav plan`: the whole pipeline from a scene photo and a command.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlanArgs {
+    /// The scene image (PNG/JPEG) with the robot in it.
+    #[arg(long, value_name = "SCENE")]
+    pub image: PathBuf,
+    /// The command, e.g. "drive to the blue box".
+    #[arg(long, value_name = "TEXT")]
+    pub prompt: String,
+    /// The robot file (TOML).
+    #[arg(long, value_name = "ROBOT.toml")]
+    pub robot: PathBuf,
+    /// The camera that took the scene image (TOML).
+    #[arg(long, value_name = "CAMERA.toml")]
+    pub camera: PathBuf,
+    /// Refiner backend: builtin (offline) or openai (a VLM server; see --refiner-opt).
+    #[arg(long, default_value = "builtin")]
+    pub refiner: String,
+    /// Refiner setting `key=value` (repeatable), e.g. base_url=http://gpu:8000/v1.
+    #[arg(long = "refiner-opt", value_name = "KEY=VALUE")]
+    pub refiner_opts: Vec<String>,
+    /// Dreamer backend: builtin (offline), cosmos (a local Cosmos-Predict 2.5 checkout) or
+    /// cosmos-http (a NIM-style server).
+    #[arg(long, default_value = "builtin")]
+    pub dreamer: String,
+    /// Dreamer setting `key=value` (repeatable).
+    #[arg(long = "dreamer-opt", value_name = "KEY=VALUE")]
+    pub dreamer_opts: Vec<String>,
+    /// Generation seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Generate a new dream even when the cache holds one for the same request.
+    #[arg(long)]
+    pub no_cache: bool,
+    /// Dream cache folder (default: $XDG_CACHE_HOME/dreamtonav/dreams or ~/.cache/dreamtonav/dreams).
+    #[arg(long, value_name = "DIR")]
+    pub cache_dir: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Detector.
+    #[command(flatten)]
+    pub detector: DetectorArgs,
+    /// Extraction.
+    #[command(flatten)]
+    pub extraction: ExtractionArgs,
+}
+
+/// Runs the pipeline for `a`: the outcome, or the exit code and message of the failure.
+pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
+    let (robot, camera) = load_robot_and_camera(&a.robot, &a.camera).map_err(|m| (exit_code::BAD_INPUT, m))?;
+    let detector = a.detector.config().map_err(|e| (exit_code::BAD_INPUT, e.to_string()))?;
+    let e = &a.extraction;
+    let mut progress = Progress::new(e.json);
+    let cancel = signal_cancel_token();
+    let created_unix_ms = now_ms();
+    let request = PlanRequest {
+        scene_image: &a.image,
+        prompt: &a.prompt,
+        robot_file: &a.robot,
+        robot: &robot,
+        camera_file: &a.camera,
+        camera: &camera,
+        refiner: BackendChoice { name: &a.refiner, options: &a.refiner_opts },
+        dreamer: BackendChoice { name: &a.dreamer, options: &a.dreamer_opts },
+        dream_cache: a.cache_dir.clone().or_else(DreamCache::default_dir),
+        refresh_cache: a.no_cache,
+        seed: a.seed,
+        detector,
+        boxes: a.detector.boxes.clone(),
+        settings: ExtractSettings {
+            trajectory: TrajectoryConfig { method: e.method.into(), max_gap_frames: e.max_gap_frames, ..TrajectoryConfig::default() },
+            camera_motion: CameraMotionConfig::default(),
+            annotate_video: !e.no_video,
+            speed_m_s: e.speed_m_s,
+            goal_tolerance_m: e.goal_tolerance_m,
+            plan_id: (created_unix_ms / 1000) as u32,
+            created_unix_ms,
+        },
+        out: &a.out,
+        cancel: &cancel,
+        progress: &mut |stage, done, total| progress.stage(stage, done, total),
+        note: &mut |text| note(text),
+    };
+    plan_from_scene(request).map_err(|e| (e.exit_code(), e.to_string()))
+}
+
+/// Runs `dreamtonav plan`.
+pub fn run(a: &PlanArgs) -> ExitCode {
+    match plan(a) {
+        Ok(out) => {
+            print_outcome(&out, &a.out, a.extraction.json);
+            ExitCode::SUCCESS
+        }
+        Err((code, message)) => fail(a.extraction.json, code, &message),
+    }
+}

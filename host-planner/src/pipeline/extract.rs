@@ -1,0 +1,239 @@
+//! The extraction as a street of stages (see the table in [`super`]): [`extract`] checks the
+//! inputs, then runs [`observe`](super::observe), [`locate`](super::locate),
+//! [`route`](super::route), [`outputs`](super::outputs) and builds the [`Report`], and commits
+//! the output folder with the plan last.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use hw_config::{CameraConfig, RobotConfig};
+use shared_types::planner_to_robot::Plan;
+
+use super::locate::{locate, Located};
+use super::observe::{observe, Inputs, Observed};
+use super::outputs::{write_outputs, Staged};
+use super::report::{DetectionSummary, FrameCamera, FrameRow, GoalPoint, PathSummary, Report, StageTime, StartPose, Timings, VideoSummary, PLAN_BIN_NOTE, REPORT_VERSION};
+use super::route::{route, Routed};
+use super::{peak_rss_bytes, resolve_model, DetectionSource, PipelineError};
+use crate::camera_motion::{summarize, CameraMotionConfig, CameraPoseEstimate};
+use crate::cancel::CancelToken;
+use crate::dream::Dream;
+use crate::geometry::camera::Camera;
+use crate::link::plan_file::PlanFile;
+use crate::refine::RefinedTask;
+use crate::report::write_bytes;
+use crate::trajectory::{compare_with_truth, Observation, Trajectory, TrajectoryConfig, TruthErrors};
+
+/// Everything an extraction needs.
+pub struct ExtractRequest<'a> {
+    /// The video file or frame folder.
+    pub video: &'a Path,
+    /// The camera file (first frame, at the video's resolution).
+    pub camera_file: &'a Path,
+    /// Its contents.
+    pub camera: &'a CameraConfig,
+    /// The robot file.
+    pub robot_file: &'a Path,
+    /// Its contents.
+    pub robot: &'a RobotConfig,
+    /// Detections.
+    pub detections: DetectionSource,
+    /// Trajectory settings (pose method etc.).
+    pub trajectory: TrajectoryConfig,
+    /// Camera-motion settings.
+    pub camera_motion: CameraMotionConfig,
+    /// The output folder.
+    pub out: &'a Path,
+    /// A ground-truth CSV (`frame,t,x,y,yaw` or with `x_m`, `y_m`), plan frame.
+    pub ground_truth: Option<&'a Path>,
+    /// Write `annotated.mp4` (needs ffmpeg).
+    pub annotate_video: bool,
+    /// A speed cap from the task, m/s.
+    pub requested_speed_m_s: Option<f64>,
+    /// Goal tolerance, m.
+    pub goal_tolerance_m: f64,
+    /// Plan id.
+    pub plan_id: u32,
+    /// Creation time, ms since the Unix epoch.
+    pub created_unix_ms: u64,
+    /// The refine and dream stages that made the video, when it was dreamed (report.json's
+    /// `task`, `dream`, `scene_image` and their timings).
+    pub dreamed: Option<Dreamed>,
+    /// Ctrl-C.
+    pub cancel: &'a CancelToken,
+    /// Progress: `(stage, done, total)`.
+    pub progress: &'a mut dyn FnMut(&str, u64, u64),
+}
+
+/// How a dreamed video came about: what goes into report.json beside the extraction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dreamed {
+    /// The scene photo.
+    pub scene_image: PathBuf,
+    /// The refined task.
+    pub task: RefinedTask,
+    /// The dream.
+    pub dream: Dream,
+    /// The refine stage's time, s.
+    pub refine_s: f64,
+    /// The dream stage's time, s.
+    pub dream_s: f64,
+}
+
+impl Dreamed {
+    fn timings(&self) -> [(String, f64); 2] {
+        [("refine".to_string(), self.refine_s), ("dream".to_string(), self.dream_s)]
+    }
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct ExtractOutcome {
+    /// The plan.
+    pub plan: Plan,
+    /// The trajectory.
+    pub trajectory: Trajectory,
+    /// Files written (final paths).
+    pub files: Vec<PathBuf>,
+    /// The contents of report.json.
+    pub report: Report,
+    /// The error against ground truth, when given.
+    pub truth: Option<TruthErrors>,
+    /// Seconds per stage.
+    pub timings: Vec<(String, f64)>,
+    /// The camera of every frame.
+    pub camera_poses: Vec<CameraPoseEstimate>,
+    /// The robot's box in every frame (what the trajectory was made from).
+    pub observations: Vec<Observation>,
+    /// The camera of the video's frames.
+    pub camera: Camera,
+}
+
+/// Seconds per stage, summed over the calls of each stage, in the stages' alphabetical order.
+#[derive(Debug, Default)]
+pub struct Timer {
+    rows: BTreeMap<&'static str, f64>,
+}
+
+impl Timer {
+    /// Starts timing a piece of a stage.
+    pub fn start(&self) -> Instant {
+        Instant::now()
+    }
+
+    /// Adds the time since `t` to `stage`.
+    pub fn add(&mut self, stage: &'static str, t: Instant) {
+        *self.rows.entry(stage).or_insert(0.0) += t.elapsed().as_secs_f64();
+    }
+}
+
+/// Runs the extraction (see the module doc).
+pub fn extract(mut req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineError> {
+    let started = Instant::now();
+    let mut timer = Timer::default();
+    // An earlier run's plan goes first: whatever fails below, no plan is left that looks current.
+    crate::report::remove_plan_files(req.out)?;
+    // Inputs next: fail before any work on what the user can fix.
+    let t = timer.start();
+    let inputs = Inputs::check(&req)?;
+    timer.add("probe", t);
+    let mut seen = observe(&mut req, &inputs, &mut timer)?;
+    let t = timer.start();
+    let found = locate(&req, &inputs, &seen)?;
+    timer.add("trajectory", t);
+    let t = timer.start();
+    let routed = route(&req, &found.trajectory)?;
+    timer.add("path", t);
+    let truth = inputs.truth.as_ref().and_then(|tr| compare_with_truth(&found.trajectory.points, tr));
+    let staged = write_outputs(&mut req, &inputs, &mut seen, &found, &routed, &mut timer)?;
+    // report.json and the plan, last.
+    let mut timings: Vec<(String, f64)> = req.dreamed.as_ref().map(|d| d.timings().to_vec()).unwrap_or_default();
+    let upstream_s: f64 = timings.iter().map(|(_, s)| s).sum();
+    timings.extend(timer.rows.iter().map(|(k, v)| ((*k).to_string(), *v)));
+    let total_s = started.elapsed().as_secs_f64() + upstream_s;
+    let report = build_report(&req, &inputs, &seen, &found, &routed, truth, &staged, &timings, total_s);
+    let Staged { staging, .. } = staged;
+    write_bytes(&staging.path("report.json"), report.to_json()?.as_bytes())?;
+    write_bytes(&staging.path("plan.json"), PlanFile::from_plan(&routed.plan).to_json().as_bytes())?;
+    let files = staging.commit()?;
+    let Located { observations, trajectory, .. } = found;
+    Ok(ExtractOutcome { plan: routed.plan, trajectory, files, report, truth, timings, camera_poses: seen.poses, observations, camera: inputs.camera })
+}
+
+/// Stage 5: the report of the run.
+#[allow(clippy::too_many_arguments)] // one argument per stage's result
+fn build_report(
+    req: &ExtractRequest<'_>,
+    inputs: &Inputs,
+    seen: &Observed,
+    found: &Located,
+    routed: &Routed,
+    truth: Option<TruthErrors>,
+    staged: &Staged,
+    timings: &[(String, f64)],
+    total_s: f64,
+) -> Report {
+    let n = seen.per_frame.len();
+    let trajectory = &found.trajectory;
+    let path = &routed.path;
+    let dreamed = req.dreamed.clone();
+    Report {
+        version: REPORT_VERSION,
+        inputs: super::report::Inputs {
+            video: req.video.display().to_string(),
+            camera_file: req.camera_file.display().to_string(),
+            robot_file: req.robot_file.display().to_string(),
+            robot: req.robot.name.as_str().to_string(),
+            robot_kind: req.robot.kind.as_str().to_string(),
+            detections: match &req.detections {
+                DetectionSource::Model(c) => format!("model {}", resolve_model(&c.model).display()),
+                DetectionSource::BoxesFile(p) => format!("boxes file {}", p.display()),
+            },
+            pose_method: trajectory.method.as_str().to_string(),
+            ground_truth: req.ground_truth.map(|p| p.display().to_string()),
+        },
+        video: VideoSummary { width: inputs.info.width, height: inputs.info.height, fps: inputs.fps(), frames: n },
+        timings_s: Timings { stages: timings.iter().map(|(k, v)| StageTime { stage: k.clone(), seconds: *v }).collect(), total: total_s },
+        peak_rss_bytes: peak_rss_bytes(),
+        detection: DetectionSummary { frames: n, detected: found.detected, bridged: found.bridged, detection_rate: found.detected as f64 / n as f64, classes: inputs.classes.clone() },
+        camera_motion: summarize(&seen.poses),
+        trajectory: trajectory.stats,
+        path: PathSummary {
+            length_m: path.length_m(),
+            duration_s: path.duration_s(),
+            waypoints: path.points.len(),
+            start: StartPose { x_m: path.points.first().map(|p| p.x_m), y_m: path.points.first().map(|p| p.y_m), yaw_rad: path.start_yaw_rad },
+            goal: GoalPoint { x_m: path.points.last().map(|p| p.x_m), y_m: path.points.last().map(|p| p.y_m) },
+            max_speed_m_s: routed.limits.max_speed_m_s,
+            plan_bin: PLAN_BIN_NOTE,
+        },
+        ground_truth: truth,
+        notes: staged.note.iter().map(|n| n.to_string()).collect(),
+        annotated_video: staged.annotated,
+        per_frame: trajectory
+            .points
+            .iter()
+            .zip(&seen.poses)
+            .map(|(p, c)| {
+                let cc = c.camera_position();
+                FrameRow {
+                    frame: p.frame,
+                    t: p.t_s,
+                    x: p.x_m,
+                    y: p.y_m,
+                    yaw: p.yaw_rad,
+                    sigma_m: p.sigma_m,
+                    flag: p.flag,
+                    measured: p.measured_xy_m,
+                    fit_rms_px: p.fit_rms_px,
+                    camera: FrameCamera { x: cc.x, y: cc.y, z: cc.z, status: c.status, inliers: c.inliers, reprojection_rms_px: c.reprojection_rms_px, keyframe: c.is_keyframe },
+                }
+            })
+            .collect(),
+        scene_image: dreamed.as_ref().map(|d| d.scene_image.display().to_string()),
+        task: dreamed.as_ref().map(|d| d.task.clone()),
+        dream: dreamed.map(|d| d.dream),
+        execution: None,
+    }
+}

@@ -1,0 +1,239 @@
+//! The whole pipeline from a scene photo and a command: refine → dream → extract.
+//!
+//! In: a [`PlanRequest`] — the scene image (PNG/JPEG/WebP), the command, the robot and camera
+//! files (the camera that took the photo), the refiner and dreamer by name with their options
+//! ([`crate::refine::backend_by_name`], [`crate::dream::backend_by_name`]), the dream cache,
+//! the detector, the extraction's settings and the output folder. Out: the
+//! [`ExtractOutcome`] of the dream's extraction, with the refined task and the dream in its
+//! report, or a [`PlanError`] with its exit code.
+//!
+//! Everything the user can fix is checked before a backend spends anything: the scene image
+//! must be an image, the output folder writable, the detector model present, the backends'
+//! names and options valid. The dream's frames are extracted with the captured camera after the
+//! video model's resize and crop ([`dream_camera`]).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use hw_config::{CameraConfig, RobotConfig};
+
+use super::{exit_code, extract, DetectionSource, Dreamed, ExtractOutcome, ExtractRequest, PipelineError};
+use crate::camera_motion::CameraMotionConfig;
+use crate::cancel::CancelToken;
+use crate::detect::{DetectError, DetectorConfig};
+use crate::dream::cache::{CachedDreamer, DreamCache};
+use crate::dream::{Dream, DreamError, DreamRequest, Dreamer};
+use crate::refine::{RefineError, RefineRequest, Refiner};
+use crate::report::ReportError;
+use crate::trajectory::TrajectoryConfig;
+
+/// A backend by name, with its `key=value` options.
+#[derive(Debug, Clone, Copy)]
+pub struct BackendChoice<'a> {
+    /// The backend's name (`builtin`, `openai`, `cosmos`, `cosmos-http`).
+    pub name: &'a str,
+    /// Its options, in order.
+    pub options: &'a [String],
+}
+
+/// The extraction's settings, shared by `plan` and `extract`.
+#[derive(Debug, Clone)]
+pub struct ExtractSettings {
+    /// Trajectory settings (pose method, gaps).
+    pub trajectory: TrajectoryConfig,
+    /// Camera-motion settings.
+    pub camera_motion: CameraMotionConfig,
+    /// Write `annotated.mp4`.
+    pub annotate_video: bool,
+    /// The user's speed cap, m/s (before the task's; the robot's limit caps both).
+    pub speed_m_s: Option<f64>,
+    /// Goal tolerance, m.
+    pub goal_tolerance_m: f64,
+    /// Plan id.
+    pub plan_id: u32,
+    /// Creation time, ms since the Unix epoch.
+    pub created_unix_ms: u64,
+}
+
+/// Everything `dreamtonav plan` does, as one request.
+pub struct PlanRequest<'a> {
+    /// The scene image with the robot in it.
+    pub scene_image: &'a Path,
+    /// The command, e.g. "drive to the blue box".
+    pub prompt: &'a str,
+    /// The robot file.
+    pub robot_file: &'a Path,
+    /// Its contents.
+    pub robot: &'a RobotConfig,
+    /// The camera file of the scene image.
+    pub camera_file: &'a Path,
+    /// Its contents.
+    pub camera: &'a CameraConfig,
+    /// The refiner.
+    pub refiner: BackendChoice<'a>,
+    /// The dreamer.
+    pub dreamer: BackendChoice<'a>,
+    /// The dream cache's folder (`None`: no cache).
+    pub dream_cache: Option<PathBuf>,
+    /// Dream anew even when the cache holds a dream for the request (and store the new one).
+    pub refresh_cache: bool,
+    /// Generation seed.
+    pub seed: u64,
+    /// The detector (the built-in refiner finds the robot with it too).
+    pub detector: DetectorConfig,
+    /// A box CSV to take the robot's boxes from instead of the detector.
+    pub boxes: Option<PathBuf>,
+    /// The extraction's settings.
+    pub settings: ExtractSettings,
+    /// The output folder (the dream goes into its `dream/`).
+    pub out: &'a Path,
+    /// Ctrl-C.
+    pub cancel: &'a CancelToken,
+    /// Progress of the extraction: `(stage, done, total)`.
+    pub progress: &'a mut dyn FnMut(&str, u64, u64),
+    /// A line per stage started or finished (refine, dream).
+    pub note: &'a mut dyn FnMut(&str),
+}
+
+/// Why [`plan_from_scene`] failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    /// The scene image cannot be read or is not an image.
+    #[error("{path}: {reason}", path = path.display())]
+    Scene {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The output folder cannot be written.
+    #[error(transparent)]
+    Output(#[from] ReportError),
+    /// The refiner's name or options are wrong.
+    #[error(transparent)]
+    RefinerSetup(#[from] crate::refine::BackendError),
+    /// The dreamer's name or options are wrong.
+    #[error(transparent)]
+    DreamerSetup(#[from] crate::dream::BackendError),
+    /// The refiner failed.
+    #[error("refine ({backend}): {source}")]
+    Refine {
+        /// The backend's name.
+        backend: String,
+        /// Why.
+        source: RefineError,
+    },
+    /// The dreamer failed.
+    #[error("dream ({backend}): {source}")]
+    Dream {
+        /// The backend's name.
+        backend: String,
+        /// Why.
+        source: DreamError,
+    },
+    /// The user cancelled during refine or dream.
+    #[error("cancelled")]
+    Cancelled,
+    /// The extraction failed (a missing detector model included).
+    #[error(transparent)]
+    Extract(#[from] PipelineError),
+}
+
+impl PlanError {
+    /// The process exit code for this error ([`exit_code`]).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Scene { .. } | Self::RefinerSetup(_) | Self::DreamerSetup(_) => exit_code::BAD_INPUT,
+            Self::Output(_) => exit_code::OUTPUT_FAILED,
+            Self::Refine { .. } | Self::Dream { .. } => exit_code::BACKEND_FAILED,
+            Self::Cancelled => exit_code::CANCELLED,
+            Self::Extract(e) => e.exit_code(),
+        }
+    }
+}
+
+/// Reads the scene image and checks that it is a PNG, JPEG or WebP image.
+fn read_scene(path: &Path) -> Result<Vec<u8>, PlanError> {
+    let bytes = std::fs::read(path).map_err(|e| PlanError::Scene { path: path.to_path_buf(), reason: e.to_string() })?;
+    crate::refine::image::read_header(&bytes).map_err(|e| PlanError::Scene { path: path.to_path_buf(), reason: format!("not a usable scene image: {e}") })?;
+    Ok(bytes)
+}
+
+/// The camera of the dream's frames: the captured camera after the video model's resize + crop.
+pub fn dream_camera(captured: &CameraConfig, dream: &Dream) -> CameraConfig {
+    let cam = crate::geometry::camera::Camera::from_config(captured).after(&dream.transform);
+    let mut c = captured.clone();
+    c.image.width = cam.width_px;
+    c.image.height = cam.height_px;
+    c.intrinsics.fx = cam.fx;
+    c.intrinsics.fy = cam.fy;
+    c.intrinsics.cx = cam.cx;
+    c.intrinsics.cy = cam.cy;
+    c
+}
+
+/// Runs refine → dream → extract (see the module doc).
+pub fn plan_from_scene(req: PlanRequest<'_>) -> Result<ExtractOutcome, PlanError> {
+    let scene_bytes = read_scene(req.scene_image)?;
+    crate::report::check_writable(req.out)?;
+    // A missing detector fails before the refiner and the dreamer spend anything.
+    let model = super::resolve_model(&req.detector.model);
+    if req.boxes.is_none() && !model.is_file() {
+        return Err(PipelineError::Detect(DetectError::ModelNotFound { path: model }).into());
+    }
+    let refiner = crate::refine::backend_by_name(req.refiner.name, req.refiner.options, &req.detector)?;
+    let dreamer = crate::dream::backend_by_name(req.dreamer.name, req.dreamer.options)?;
+    // Content-addressed cache: the same scene, prompt, seed, model and settings never pay twice.
+    let dreamer: Box<dyn Dreamer> = match req.dream_cache.clone() {
+        Some(dir) => Box::new(CachedDreamer::new(dreamer, DreamCache::new(dir), req.refresh_cache)),
+        None => dreamer,
+    };
+    (req.note)(&format!("refine ({}): {}", refiner.name(), req.prompt));
+    let t = Instant::now();
+    let refine_req = RefineRequest { scene_path: req.scene_image, scene_bytes: &scene_bytes, command: req.prompt, robot: req.robot, camera: req.camera, cancel: req.cancel };
+    let task = match refiner.refine(&refine_req) {
+        Ok(t) => t,
+        Err(RefineError::Cancelled) => return Err(PlanError::Cancelled),
+        Err(source) => return Err(PlanError::Refine { backend: refiner.name().to_string(), source }),
+    };
+    let refine_s = t.elapsed().as_secs_f64();
+    (req.note)(&format!("refined: {}", task.prompt));
+    let dream_dir = req.out.join("dream");
+    (req.note)(&format!("dream ({}) into {}", dreamer.name(), dream_dir.display()));
+    let t = Instant::now();
+    let dream_req = DreamRequest { scene_path: req.scene_image, task: &task, camera: req.camera, robot: req.robot, seed: req.seed, out_dir: &dream_dir, cancel: req.cancel };
+    let dream = match dreamer.dream(&dream_req) {
+        Ok(d) => d,
+        Err(DreamError::Cancelled) => return Err(PlanError::Cancelled),
+        Err(source) => return Err(PlanError::Dream { backend: dreamer.name().to_string(), source }),
+    };
+    let dream_s = t.elapsed().as_secs_f64();
+    let frame_camera = dream_camera(req.camera, &dream);
+    let s = req.settings;
+    let video = dream.video.clone();
+    let ground_truth = dream.ground_truth.clone();
+    let requested_speed_m_s = s.speed_m_s.or(task.speed_m_s);
+    Ok(extract(ExtractRequest {
+        video: &video,
+        camera_file: req.camera_file,
+        camera: &frame_camera,
+        robot_file: req.robot_file,
+        robot: req.robot,
+        detections: match req.boxes {
+            Some(b) => DetectionSource::BoxesFile(b),
+            None => DetectionSource::Model(req.detector),
+        },
+        trajectory: s.trajectory,
+        camera_motion: s.camera_motion,
+        out: req.out,
+        ground_truth: ground_truth.as_deref(),
+        annotate_video: s.annotate_video,
+        requested_speed_m_s,
+        goal_tolerance_m: s.goal_tolerance_m,
+        plan_id: s.plan_id,
+        created_unix_ms: s.created_unix_ms,
+        dreamed: Some(Dreamed { scene_image: req.scene_image.to_path_buf(), task, dream, refine_s, dream_s }),
+        cancel: req.cancel,
+        progress: req.progress,
+    })?)
+}

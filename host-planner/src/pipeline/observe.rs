@@ -1,0 +1,149 @@
+//! Stage 1 of the extraction, detect + camera motion: every frame of the video is decoded once,
+//! the robot's boxes come from the detector (or a box file), and the camera's pose comes from
+//! tracked ground features ([`crate::camera_motion`]), with the robot's boxes masked out.
+//!
+//! In: the checked inputs ([`Inputs::check`]: the video's size matches the camera file; the
+//! first frame's camera and plan frame; the robot's body box and detector classes; the ground
+//! truth when given) and the [`DetectionSource`]. Out: [`Observed`] — per frame, the detections
+//! (pixels of that frame) and the camera pose (`camera_from_plan`, m), and the first frame's
+//! RGB for the overlay.
+
+use std::collections::BTreeMap;
+
+use super::extract::{ExtractRequest, Timer};
+use super::{read_boxes_csv, read_truth_csv, resolve_model, to_bbox, DetectionSource, PipelineError};
+use crate::camera_motion::{CameraMotionEstimator, CameraPoseEstimate};
+use crate::detect::track::classes_for_kind;
+use crate::detect::{Detection, Detector};
+use crate::geometry::camera::Camera;
+use crate::geometry::ground_pose::{BodyBox, BoundingBox};
+use crate::geometry::plan_frame::PlanFrame;
+use crate::video::{self, VideoInfo};
+
+/// Detections below this score are not masked out of the camera-motion features.
+const MASK_MIN_SCORE: f32 = 0.25;
+
+/// The inputs, checked before any work.
+pub struct Inputs {
+    /// The video's size, rate and length.
+    pub info: VideoInfo,
+    /// The camera of the video's frames.
+    pub camera: Camera,
+    /// The plan frame: the ground under the first frame's camera.
+    pub first: PlanFrame,
+    /// The robot's body box.
+    pub body: BodyBox,
+    /// The detector classes of the robot file's kind.
+    pub classes: Vec<String>,
+    /// The ground truth `(frame, x_m, y_m)`, when given.
+    pub truth: Option<Vec<(usize, f64, f64)>>,
+}
+
+impl Inputs {
+    /// Probes the video and reads the side files; fails on what the user can fix.
+    pub fn check(req: &ExtractRequest<'_>) -> Result<Self, PipelineError> {
+        let info = video::probe(req.video)?;
+        if info.width != req.camera.image.width || info.height != req.camera.image.height {
+            return Err(PipelineError::CameraMismatch {
+                camera_file: req.camera_file.to_path_buf(),
+                camera_width: req.camera.image.width,
+                camera_height: req.camera.image.height,
+                video: req.video.to_path_buf(),
+                video_width: info.width,
+                video_height: info.height,
+            });
+        }
+        let camera = Camera::from_config(req.camera);
+        let first = PlanFrame::from_config(req.camera).map_err(|e| PipelineError::BadFile { path: req.camera_file.to_path_buf(), line: 0, message: e.to_string() })?;
+        let body = BodyBox::from(&req.robot.body);
+        let classes: Vec<String> = classes_for_kind(req.robot.kind).iter().map(|s| s.to_string()).collect();
+        let truth = match req.ground_truth {
+            Some(p) => Some(read_truth_csv(p)?),
+            None => None,
+        };
+        Ok(Self { info, camera, first, body, classes, truth })
+    }
+
+    /// Frames per second (a frame folder's default when the video has none).
+    pub fn fps(&self) -> f64 {
+        if self.info.fps > 0.0 { self.info.fps } else { video::DEFAULT_FOLDER_FPS }
+    }
+}
+
+/// What stage 1 saw.
+pub struct Observed {
+    /// The detections of every frame.
+    pub per_frame: Vec<Vec<Detection>>,
+    /// The camera of every frame.
+    pub poses: Vec<CameraPoseEstimate>,
+    /// The first frame, RGB.
+    pub first_rgb: Option<Vec<u8>>,
+}
+
+/// Where a frame's detections come from.
+enum Boxes {
+    Model(Box<Detector>),
+    File(BTreeMap<usize, Vec<Detection>>),
+}
+
+impl Boxes {
+    fn of_frame(&mut self, k: usize, frame: &video::Frame) -> Result<Vec<Detection>, PipelineError> {
+        Ok(match self {
+            Self::Model(d) => d.detect(frame)?,
+            Self::File(map) => map.get(&k).cloned().unwrap_or_default(),
+        })
+    }
+}
+
+/// Runs stage 1 (see the module doc).
+pub fn observe(req: &mut ExtractRequest<'_>, inputs: &Inputs, timer: &mut Timer) -> Result<Observed, PipelineError> {
+    // Decoded two frames ahead on a thread of its own, overlapping detection (the "decode"
+    // stage is then the time spent waiting for a frame; four were no better). Started before the model loads, so
+    // ffmpeg's start-up and the first frames overlap the load instead of waiting after it.
+    let t = timer.start();
+    let mut reader = video::Prefetch::new(video::open(req.video)?, 2);
+    timer.add("decode", t);
+    // Loading the model and making the ONNX Runtime session is detection's own cost.
+    let t = timer.start();
+    let mut boxes = match &req.detections {
+        DetectionSource::Model(cfg) => {
+            let mut cfg = cfg.clone();
+            cfg.model = resolve_model(&cfg.model);
+            Boxes::Model(Box::new(Detector::new(&cfg)?))
+        }
+        DetectionSource::BoxesFile(p) => Boxes::File(read_boxes_csv(p, inputs.classes.first().map_or("robot", |s| s.as_str()))?),
+    };
+    timer.add("detector_load", t);
+    let t = timer.start();
+    let total = inputs.info.frame_count;
+    let mut motion = CameraMotionEstimator::new(&inputs.camera, &inputs.first, req.camera_motion);
+    let mut seen = Observed { per_frame: Vec::new(), poses: Vec::new(), first_rgb: None };
+    // The decoder was opened above; this is the estimator's set-up.
+    timer.add("camera_motion", t);
+    loop {
+        if req.cancel.is_cancelled() {
+            return Err(PipelineError::Cancelled);
+        }
+        let t = timer.start();
+        let Some(frame) = reader.next() else { break };
+        let frame = frame?;
+        timer.add("decode", t);
+        let t = timer.start();
+        let dets = boxes.of_frame(seen.per_frame.len(), &frame)?;
+        timer.add("detect", t);
+        let t = timer.start();
+        let masks: Vec<BoundingBox> = dets.iter().filter(|d| d.score >= MASK_MIN_SCORE).map(|d| to_bbox(&d.bbox)).collect();
+        let pose = motion.push_rgb(frame.width as usize, frame.height as usize, &frame.data, &masks)?;
+        timer.add("camera_motion", t);
+        if seen.first_rgb.is_none() {
+            seen.first_rgb = Some(frame.data);
+        }
+        seen.per_frame.push(dets);
+        seen.poses.push(pose);
+        (req.progress)("detect + camera motion", seen.per_frame.len() as u64, total);
+    }
+    if seen.per_frame.is_empty() {
+        return Err(PipelineError::EmptyVideo { video: req.video.to_path_buf() });
+    }
+    Ok(seen)
+}
