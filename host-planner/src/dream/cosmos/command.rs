@@ -144,8 +144,8 @@ impl CosmosCommandConfig {
         if self.gpus == 0 || self.gpus > 64 {
             return bad("gpus", format!("must be 1–64, got {}", self.gpus));
         }
-        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0) {
-            return bad("timeout_s", format!("must be > 0, got {}", self.timeout_s));
+        if !(self.timeout_s.is_finite() && self.timeout_s > 0.0 && self.timeout_s <= super::MAX_TIMEOUT_S) {
+            return bad("timeout_s", format!("must be in (0, {}] s, got {}", super::MAX_TIMEOUT_S, self.timeout_s));
         }
         if !(self.kill_grace_s.is_finite() && self.kill_grace_s >= 0.0 && self.kill_grace_s <= 600.0) {
             return bad("kill_grace_s", format!("must be in [0, 600], got {}", self.kill_grace_s));

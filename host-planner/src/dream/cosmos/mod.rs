@@ -32,6 +32,11 @@ use serde_json::{json, Value};
 
 use super::DreamError;
 
+/// The longest timeout a Cosmos backend accepts (`timeout_s`, `connect_timeout_s`,
+/// `request_timeout_s`), s: a week. NaN, negative and larger values are configuration errors,
+/// not a panic in `Duration::from_secs_f64`.
+pub const MAX_TIMEOUT_S: f64 = 7.0 * 86_400.0;
+
 /// Generation settings both Cosmos backends share.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -176,5 +181,18 @@ mod option_tests {
         assert!(h.send_video_params);
         let r = crate::refine::openai::OpenAiConfig::default().with_options(&["dialect=ollama", "model=qwen2.5vl:7b"]).unwrap();
         assert_eq!(r.model, "qwen2.5vl:7b");
+    }
+
+    #[test]
+    fn timeouts_that_are_not_a_finite_time_within_a_week_are_config_errors() {
+        for bad in ["nan", "-1", "0", "inf", "1e300"] {
+            let c = CosmosCommandConfig::default().with_options(&[format!("timeout_s={bad}")]);
+            assert!(c.and_then(|c| c.validate()).is_err(), "cosmos timeout_s={bad}");
+            for key in ["connect_timeout_s", "request_timeout_s"] {
+                let h = CosmosHttpConfig::default().with_options(&[format!("{key}={bad}")]);
+                assert!(h.and_then(|h| h.validate()).is_err(), "cosmos-http {key}={bad}");
+            }
+        }
+        assert!(CosmosCommandConfig::default().with_options(&["timeout_s=86400"]).unwrap().validate().is_ok());
     }
 }

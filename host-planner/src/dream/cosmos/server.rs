@@ -132,8 +132,8 @@ impl CosmosHttpConfig {
             return bad("base_url", reason);
         }
         for (field, v) in [("connect_timeout_s", self.connect_timeout_s), ("request_timeout_s", self.request_timeout_s)] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(field, format!("must be > 0 s, got {v}"));
+            if !(v.is_finite() && v > 0.0 && v <= super::MAX_TIMEOUT_S) {
+                return bad(field, format!("must be in (0, {}] s, got {v}", super::MAX_TIMEOUT_S));
             }
         }
         if self.frames == 0 || self.fps == 0 {
