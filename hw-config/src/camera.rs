@@ -20,7 +20,7 @@
 //!                         # turned counter-clockwise in the image)
 //! ```
 //!
-//! The mount defines the plan frame (DESIGN.md): the ground under this camera.
+//! The mount defines the plan frame (`shared_types::geometry`): the ground under this camera.
 
 use std::path::{Path, PathBuf};
 

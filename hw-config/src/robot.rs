@@ -221,7 +221,7 @@ pub struct Limits {
     pub max_lateral_m_s: Option<f64>,
 }
 
-/// How the driver checks the CRC of Go1 HighState packets (see PROTOCOLS.md).
+/// How the driver checks the CRC of Go1 HighState packets (see the Go1 codec, `robot-runtime/src/codec/go1.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Go1StateCrc {

@@ -1,6 +1,6 @@
 //! Small geometry value types shared by both sides.
 //!
-//! Frames follow DESIGN.md: the *plan frame* is the ground plane under the first (captured)
+//! Frames (the README's "Frames and units"): the *plan frame* is the ground plane under the first (captured)
 //! camera — origin directly below the camera centre, +x along the optical axis projected onto
 //! the ground, +y to its left, +z up. Robot frame: x forward, y left, z up. Yaw is
 //! counter-clockwise about +z, in radians, in `(-π, π]`.

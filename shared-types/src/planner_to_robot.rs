@@ -63,7 +63,7 @@ pub const KIND_PING: u8 = 0x04;
 /// Which frame a plan's coordinates are in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PlanFrameKind {
-    /// The ground plane under the first (captured) camera (DESIGN.md): origin below the camera
+    /// The ground plane under the first (captured) camera ([`crate::geometry`]): origin below the camera
     /// centre, +x along the optical axis projected on the ground, +y left, +z up.
     GroundUnderFirstCamera,
 }

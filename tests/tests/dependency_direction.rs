@@ -1,4 +1,4 @@
-//! The crate boundaries of DESIGN.md, checked on the real dependency graph (`cargo tree`):
+//! The crate boundaries of the README's Layout section, checked on the real dependency graph (`cargo tree`):
 //! shared-types ← hw-config ← {host-planner, robot-runtime} ← tests, and the robot binary never
 //! links ONNX, video or HTTP code.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code

@@ -3,7 +3,7 @@
 Reusable module: the detector's dataset generator (`make_dataset.py`) uses it, and so can the
 example scenes (render a `scene.png` with a camera file's intrinsics and mount).
 
-Frames and units follow DESIGN.md:
+Frames and units follow the README's "Frames and units":
 
 * **Plan frame** -- the ground under the camera: origin directly below the optical centre,
   +x along the optical axis projected onto the ground, +y to its left, +z up; metres, radians.

@@ -15,7 +15,7 @@ Each scene folder gets:
   ground position and image box). For tests and scoring only: the built-in refiner never reads it;
 * ``commands.txt`` and ``README.md`` are written by hand, not by this script.
 
-Frames: the plan frame of DESIGN.md (ground under the camera, +x along the optical axis, +y left,
+Frames: the plan frame of the README's "Frames and units" (ground under the camera, +x along the optical axis, +y left,
 +z up; metres, radians). Poses in ``scene.json`` are of the robot's **body-box centre** on the
 ground (the model's base is shifted so that its measured box is centred there).
 
@@ -91,7 +91,7 @@ def floor_texture(rng: np.random.Generator, size: int = 1024) -> np.ndarray:
 def project(points, cam):
     """Pinhole projection of plan-frame points (N x 3) with the mount of `cam` (roll 0)."""
     pitch = math.radians(cam["pitch_deg"])
-    # Camera axes in the plan frame (DESIGN.md / geometry::plan_frame).
+    # Camera axes in the plan frame (host_planner::geometry::plan_frame).
     x_c = np.array([0.0, -1.0, 0.0])
     y_c = np.array([-math.sin(pitch), 0.0, -math.cos(pitch)])
     z_c = np.array([math.cos(pitch), 0.0, -math.sin(pitch)])
@@ -241,7 +241,7 @@ def render_one(name: str, spec: dict, out_dir: str, index: int) -> None:
         seed=SEED,
         renderer="pybullet TinyRenderer via host-planner/scripts/detector/render.py",
         note="Rendered truth for tests and scoring only; the built-in refiner never reads this file.",
-        frame="plan frame (DESIGN.md): ground under the camera, +x along the optical axis, +y left; m, rad",
+        frame="plan frame (README, Frames and units): ground under the camera, +x along the optical axis, +y left; m, rad",
         camera_file="camera.toml",
         robot_file="robot.toml",
         robot=dict(model=model, detector_class=kind, x_m=x, y_m=y, yaw_rad=yaw, body=dims,

@@ -2,7 +2,7 @@
 //! ground-constrained robot pose. Pure code over nalgebra, no I/O.
 //!
 //! In: pixels of a (generated) frame, the camera file and the robot's body box. Out: poses in the
-//! camera frame (OpenCV axes, metres) and ground poses in the **plan frame** (DESIGN.md: ground
+//! camera frame (OpenCV axes, metres) and ground poses in the **plan frame** (the README's "Frames and units", [`plan_frame`]: ground
 //! under the first camera, +x along the optical axis projected on the ground, +y left, +z up).
 //!
 //! * [`camera`] — pinhole + Brown–Conrady projection/unprojection, intrinsics after resize + crop;

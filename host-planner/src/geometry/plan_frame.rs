@@ -1,4 +1,4 @@
-//! The plan frame (DESIGN.md) and the ground plane seen from the first camera.
+//! The plan frame (`shared_types::geometry`, the README's "Frames and units") and the ground plane seen from the first camera.
 //!
 //! **Plan frame**: origin on the ground directly below the first camera's optical centre, +x along
 //! the optical axis projected onto the ground, +y to its left, +z up; metres. The camera sits at

@@ -9,7 +9,7 @@
 //!
 //! Frames and units: `image_px` and `bbox_px` are pixels of the **captured** scene image (not of a
 //! generated frame; see [`crate::dream::Dream::transform`] for that mapping), origin top-left,
-//! x right, y down. `ground_m` is `(x, y)` in the **plan frame** (metres; DESIGN.md), filled only
+//! x right, y down. `ground_m` is `(x, y)` in the **plan frame** (metres; [`crate::geometry::plan_frame`]), filled only
 //! by a backend that can project to the ground (the pipeline may fill it later from `image_px`
 //! with the camera file). Speeds in m/s, distances in m, angles in degrees (they are prompt
 //! vocabulary, not control inputs).

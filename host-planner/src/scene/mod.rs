@@ -5,7 +5,7 @@
 //! took it ([`Camera`] + [`PlanFrame`] from the camera file) and regions to leave out (the
 //! robot's box). Out: [`Blob`]s (pixel regions of one saturated colour, [`segment`]) and
 //! [`GroundObject`]s ([`ground_objects`]): colour, shape (`box` / `cylinder`), the box in image
-//! pixels, and the footprint on the ground in the **plan frame** (m; DESIGN.md).
+//! pixels, and the footprint on the ground in the **plan frame** (m; the README's "Frames and units").
 //!
 //! Method (classical, no learned model):
 //! * **Segmentation** — every pixel is converted to HSV; pixels with saturation ≥
