@@ -4,6 +4,9 @@
 //! ground truth has a row per frame.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "../../tests/support/ci.rs"]
+mod ci;
+
 use std::path::{Path, PathBuf};
 
 use host_planner::dream::builtin::{BuiltinDreamer, BuiltinDreamerConfig, Degradation};
@@ -150,7 +153,7 @@ fn every_example_motion_is_collision_free_within_limits_and_stops_at_the_target(
 #[test]
 fn the_dream_video_decodes_to_93_frames_of_1280x704_with_its_ground_truth() {
     if !host_planner::video::ffmpeg_available() {
-        if std::env::var_os("CI").is_some() {
+        if ci::ci() {
             panic!("CI is set but ffmpeg/ffprobe are missing (apt-get install ffmpeg)");
         }
         println!("SKIPPED: ffmpeg/ffprobe not found (apt-get install ffmpeg)");

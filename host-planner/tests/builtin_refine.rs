@@ -2,6 +2,9 @@
 //! scene, and a command naming an absent object fails with the clear error.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "../../tests/support/ci.rs"]
+mod ci;
+
 use std::path::{Path, PathBuf};
 
 use host_planner::detect::DetectorConfig;
@@ -154,7 +157,7 @@ fn the_robot_is_detected_when_the_detector_can_run() {
         None
     };
     if let Some(reason) = missing {
-        if std::env::var_os("CI").is_some() {
+        if ci::ci() {
             panic!("CI is set but the detector cannot run: {reason}");
         }
         println!("SKIPPED: {reason}");

@@ -7,8 +7,11 @@
 //! plan and outputs.
 //!
 //! Needs python3, ffmpeg, ONNX Runtime and the shipped model: without them it prints
-//! `SKIPPED: …` and passes, and under CI (`CI` set) it fails.
+//! `SKIPPED: …` and passes, and under CI (`CI` set, and not empty, `0` or `false`) it fails.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
+
+#[path = "../../tests/support/ci.rs"]
+mod ci;
 
 mod backend_common;
 
@@ -30,7 +33,7 @@ fn example(name: &str) -> PathBuf {
 }
 
 fn skip_or_fail(test: &str, why: &str) {
-    assert!(std::env::var_os("CI").is_none(), "{test}: {why} (required in CI)");
+    assert!(!ci::ci(), "{test}: {why} (required in CI)");
     println!("SKIPPED: {test}: {why}");
 }
 

@@ -4,6 +4,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "../../tests/support/ci.rs"]
+mod ci;
+
 use std::process::Command;
 
 fn bin() -> Command {
@@ -87,7 +90,7 @@ fn demo_runs_end_to_end() {
     .flatten()
     .collect();
     if !missing.is_empty() {
-        assert!(std::env::var_os("CI").is_none(), "CI must have {missing:?}");
+        assert!(!ci::ci(), "CI must have {missing:?}");
         println!("SKIPPED: demo needs {}", missing.join(", "));
         return;
     }

@@ -12,6 +12,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "../../tests/support/ci.rs"]
+mod ci;
+
 use std::path::{Path, PathBuf};
 
 use host_planner::execute::{execute_plan, find_dtn_robot, ExecuteConfig};
@@ -69,7 +72,7 @@ fn plans_execute_on_both_simulated_robots() {
     let bin = match find_dtn_robot() {
         Ok(b) => b,
         Err(e) => {
-            assert!(std::env::var_os("CI").is_none(), "{e}");
+            assert!(!ci::ci(), "{e}");
             println!("SKIPPED: {e}");
             return;
         }

@@ -4,9 +4,12 @@
 //! rendered scenes (FP32 within 0.05 px of ONNX Runtime; BF16 the same robot, IoU ≥ 0.9).
 //!
 //! Tests that need ONNX Runtime (it reads the model's metadata) and OpenVINO print
-//! `SKIPPED: ...` and pass when one is missing, except under CI (`CI` set), where it is a failure.
+//! `SKIPPED: ...` and pass when one is missing, except under CI (`CI` set, and not empty, `0` or `false`), where it is a failure.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
+
+#[path = "../../tests/support/ci.rs"]
+mod ci;
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -24,7 +27,7 @@ fn fixture(name: &str) -> PathBuf {
 }
 
 fn in_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && v != "false")
+    ci::ci()
 }
 
 fn need_runtimes(test: &str) -> bool {

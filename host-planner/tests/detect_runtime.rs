@@ -2,9 +2,12 @@
 //! models, and the shipped model on rendered scenes.
 //!
 //! Tests that need the ONNX Runtime library print `SKIPPED: ...` and pass when it is missing,
-//! except under CI (`CI` set), where a missing library is a failure.
+//! except under CI (`CI` set, and not empty, `0` or `false`), where a missing library is a failure.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
+
+#[path = "../../tests/support/ci.rs"]
+mod ci;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -25,7 +28,7 @@ fn shipped_model() -> PathBuf {
 }
 
 fn in_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && v != "false")
+    ci::ci()
 }
 
 /// True when ONNX Runtime is there; otherwise prints SKIPPED (and fails under CI).

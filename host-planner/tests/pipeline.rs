@@ -8,6 +8,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "../../tests/support/ci.rs"]
+mod ci;
+
 use std::path::{Path, PathBuf};
 
 use host_planner::cancel::CancelToken;
@@ -139,7 +142,7 @@ fn extract_writes_every_output_and_the_plan_matches_the_truth() {
     let out = fx.dir.join("out");
     let ffmpeg = host_planner::video::ffmpeg_available();
     if !ffmpeg {
-        assert!(std::env::var_os("CI").is_none(), "ffmpeg is required in CI (apt-get install ffmpeg)");
+        assert!(!ci::ci(), "ffmpeg is required in CI (apt-get install ffmpeg)");
         println!("SKIPPED: annotated.mp4 (ffmpeg not installed); the other outputs are checked");
     }
     let o = run(&fx.dir, &fx.dir.join("camera.toml"), &fx.dir.join("robot.toml"), &fx.dir.join("boxes.csv"), &out, ffmpeg).unwrap();

@@ -24,6 +24,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "../../tests/support/ci.rs"]
+mod ci;
+
 use std::path::{Path, PathBuf};
 
 use host_planner::cancel::CancelToken;
@@ -91,7 +94,7 @@ fn camera_error_m(case: &Path, o: &ExtractOutcome) -> f64 {
 #[test]
 fn rendered_videos_meet_the_accuracy_bounds() {
     if !host_planner::video::ffmpeg_available() {
-        assert!(std::env::var_os("CI").is_none(), "ffmpeg is required in CI (apt-get install ffmpeg)");
+        assert!(!ci::ci(), "ffmpeg is required in CI (apt-get install ffmpeg)");
         println!("SKIPPED: ffmpeg not installed (apt-get install ffmpeg); the rendered MP4s cannot be decoded");
         return;
     }
@@ -99,7 +102,7 @@ fn rendered_videos_meet_the_accuracy_bounds() {
     let detector = model.exists() && onnxruntime_available();
     if !detector {
         // The detector rows are asserted too: in CI a missing model or runtime is a failure.
-        assert!(std::env::var_os("CI").is_none(), "{} or ONNX Runtime missing (CI is set; pip install onnxruntime==1.31.1)", model.display());
+        assert!(!ci::ci(), "{} or ONNX Runtime missing (CI is set; pip install onnxruntime==1.31.1)", model.display());
         println!("SKIPPED: detector rows ({} or ONNX Runtime missing); rows below use the renderer's boxes", model.display());
     }
     println!("{:<11} {:<7} {:<10} {:<11} {:>9} {:>9} {:>9} {:>11}", "video", "camera", "boxes", "method", "ATE RMSE", "final", "max", "camera err");

@@ -2,9 +2,12 @@
 //! missing, corrupt and truncated files.
 //!
 //! Tests that need `ffmpeg` print `SKIPPED: ...` and pass when it is missing, except under CI
-//! (`CI` set), where a missing ffmpeg is a failure.
+//! (`CI` set, and not empty, `0` or `false`), where a missing ffmpeg is a failure.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
+
+#[path = "../../tests/support/ci.rs"]
+mod ci;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -14,7 +17,7 @@ use host_planner::video::{
 };
 
 fn in_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && v != "false")
+    ci::ci()
 }
 
 fn need_ffmpeg(test: &str) -> bool {

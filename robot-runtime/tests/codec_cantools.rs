@@ -7,6 +7,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test harness code outside #[test] fns
 
+#[path = "../../tests/support/ci.rs"]
+mod ci;
+
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::PathBuf;
@@ -32,7 +35,7 @@ fn cantools_available() -> bool {
         .is_ok_and(|s| s.success());
     if !ok {
         let reason = "python3 with cantools not found (pip install -r .ci/requirements.txt)";
-        if std::env::var_os("CI").is_some() {
+        if ci::ci() {
             panic!("{reason}, and CI is set");
         }
         println!("SKIPPED: {reason}");

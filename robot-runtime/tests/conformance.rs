@@ -8,11 +8,16 @@
 //!
 //! Links: ODrive ASCII over a real pseudo-terminal and Go1 over loopback UDP (both through
 //! `drivers::run`, the process entry point); ODrive CAN and AgileX over the in-memory CAN bus,
-//! and over SocketCAN `vcan0` through `drivers::run` when the kernel has vcan (else those two
-//! report SKIPPED; run them with `../shared/tools/run-in-vcan-vm.sh`). Real time, generous
-//! timeouts; figures are printed, never asserted as maxima.
+//! and over SocketCAN `vcan0` through `drivers::run` when the kernel has vcan. Without vcan
+//! those cases report SKIPPED (run them with `tests/hil/vcan-vm.sh`, which provides vcan
+//! natively or in a VM); under CI they run themselves through `tests/hil/vcan-vm.sh` and fail
+//! when that cannot provide the interface. Real time, generous timeouts; figures are printed,
+//! never asserted as maxima.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test harness code outside #[test] fns
+
+#[path = "../../tests/support/ci.rs"]
+mod ci;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -405,15 +410,36 @@ fn conformance_agilex_over_memory_bus_down() {
     agilex("agilex/mem (bus down)", true);
 }
 
-/// The interface, or None after printing why the SocketCAN test is skipped.
-fn vcan(iface: &str) -> Option<SocketCanBus> {
-    match SocketCanBus::open(iface) {
-        Ok(b) => Some(b),
-        Err(e) => {
-            println!("SKIPPED: no SocketCAN interface {iface} ({e}); run under ../shared/tools/run-in-vcan-vm.sh (VCANVM_IFACES=\"vcan0 vcan1\")");
-            None
-        }
+/// The virtual CAN runner of the HIL suite (natively where the kernel has vcan, else a VM).
+fn vcan_runner() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/hil/vcan-vm.sh")
+}
+
+/// The interface, or None when the test `test` does not run here: skipped with the reason
+/// outside CI; under CI (and not already inside the runner's VM) run again through
+/// `tests/hil/vcan-vm.sh` with vcan0 and vcan1, where it must pass; inside the VM a missing
+/// interface is a failure.
+fn vcan(iface: &str, test: &str) -> Option<SocketCanBus> {
+    let e = match SocketCanBus::open(iface) {
+        Ok(b) => return Some(b),
+        Err(e) => e,
+    };
+    let runner = vcan_runner();
+    if !ci::ci() {
+        println!("SKIPPED: no SocketCAN interface {iface} ({e}); run under {} (DTN_VCAN_IFACES=\"vcan0 vcan1\")", runner.display());
+        return None;
     }
+    assert!(std::env::var_os("DTN_IN_VCAN_VM").is_none(), "{test}: CI is set and {} provided no {iface} ({e})", runner.display());
+    let exe = std::env::current_exe().unwrap();
+    let status = std::process::Command::new("bash")
+        .arg(&runner)
+        .arg(&exe)
+        .args(["--exact", test, "--nocapture", "--test-threads=1"])
+        .env("DTN_VCAN_IFACES", "vcan0 vcan1")
+        .status()
+        .unwrap_or_else(|err| panic!("{test}: CI is set, no {iface} here ({e}), and {} cannot run: {err}", runner.display()));
+    assert!(status.success(), "{test}: CI is set, no {iface} here ({e}), and the run under {} failed ({status})", runner.display());
+    None
 }
 
 /// `ip link set <iface> up|down`, true when it worked.
@@ -424,7 +450,9 @@ fn ip_link(iface: &str, up: bool) -> bool {
         .is_ok_and(|s| s.success())
 }
 
+#[allow(clippy::too_many_arguments)] // one per part of a vcan case
 fn over_vcan<S: Send + 'static>(
+    test: &'static str,
     name: &'static str,
     iface: &'static str,
     interface_down: bool,
@@ -433,8 +461,9 @@ fn over_vcan<S: Send + 'static>(
     sim: S,
     run_sim: impl FnOnce(S, SocketCanBus, Arc<SimControl>) + Send + 'static,
 ) {
-    let Some(sim_bus) = vcan(iface) else { return };
+    let Some(sim_bus) = vcan(iface, test) else { return };
     if interface_down && !(ip_link(iface, false) && ip_link(iface, true)) {
+        assert!(!ci::ci(), "{test}: CI is set and {iface} cannot be taken down and up (needs root and iproute2)");
         println!("SKIPPED: cannot take {iface} down and up (needs root and iproute2)");
         return;
     }
@@ -464,7 +493,7 @@ fn over_vcan<S: Send + 'static>(
 fn conformance_odrive_can_over_vcan() {
     let cfg = load(profiles::ROBOT_UGV_ODRIVE, "ugv-odrive.toml");
     let sim = robot_runtime::sim::odrive_can::OdriveCanSim::new(&cfg, 41, Some(0.5)).unwrap();
-    over_vcan("odrive-can/vcan0", "vcan0", false, Faults::CONTROLLER_ERROR, cfg, sim, |mut sim, mut bus, ctl| {
+    over_vcan("conformance_odrive_can_over_vcan", "odrive-can/vcan0", "vcan0", false, Faults::CONTROLLER_ERROR, cfg, sim, |mut sim, mut bus, ctl| {
         let mut log = TruthLog::create(None, 0.01).unwrap();
         sim.run(&mut bus, &MonotonicClock, &ctl, &mut log).unwrap();
     });
@@ -474,7 +503,7 @@ fn conformance_odrive_can_over_vcan() {
 fn conformance_agilex_over_vcan() {
     let cfg = load(profiles::ROBOT_SCOUT_MINI, "scout-mini.toml");
     let sim = robot_runtime::sim::agilex_can::AgilexSim::new(&cfg, 43).unwrap();
-    over_vcan("agilex/vcan0", "vcan0", false, Faults::EMERGENCY_STOP, cfg, sim, |mut sim, mut bus, ctl| {
+    over_vcan("conformance_agilex_over_vcan", "agilex/vcan0", "vcan0", false, Faults::EMERGENCY_STOP, cfg, sim, |mut sim, mut bus, ctl| {
         let mut log = TruthLog::create(None, 0.01).unwrap();
         sim.run(&mut bus, &MonotonicClock, &ctl, &mut log).unwrap();
     });
@@ -484,7 +513,7 @@ fn conformance_agilex_over_vcan() {
 fn conformance_odrive_can_over_vcan1_interface_down() {
     let cfg = load(profiles::ROBOT_UGV_ODRIVE, "ugv-odrive.toml");
     let sim = robot_runtime::sim::odrive_can::OdriveCanSim::new(&cfg, 47, Some(0.5)).unwrap();
-    over_vcan("odrive-can/vcan1 (interface down)", "vcan1", true, Faults::CONTROLLER_ERROR, cfg, sim, |mut sim, mut bus, ctl| {
+    over_vcan("conformance_odrive_can_over_vcan1_interface_down", "odrive-can/vcan1 (interface down)", "vcan1", true, Faults::CONTROLLER_ERROR, cfg, sim, |mut sim, mut bus, ctl| {
         let mut log = TruthLog::create(None, 0.01).unwrap();
         sim.run(&mut bus, &MonotonicClock, &ctl, &mut log).unwrap();
     });

@@ -1,8 +1,12 @@
 //! Deployment files: the systemd unit passes `systemd-analyze verify` without a single
-//! warning (skipped, with the reason, where systemd-analyze is missing), a deliberately broken
+//! warning (skipped, with the reason, where systemd-analyze is missing; a failure under CI,
+//! where `.ci/setup` installs it), a deliberately broken
 //! copy does not (so the check can fail), and the unit keeps the properties the runtime relies
 //! on. `dtn-robot check-config` accepts a good robot file and names the field of a bad one.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
+
+#[path = "../../tests/support/ci.rs"]
+mod ci;
 
 use std::process::Command;
 
@@ -18,6 +22,7 @@ fn verify(text: &str, name: &str) -> Option<(bool, String)> {
     let out = match Command::new("systemd-analyze").arg("verify").arg(&path).output() {
         Ok(o) => o,
         Err(e) => {
+            assert!(!ci::ci(), "CI is set and systemd-analyze is not available ({e}); apt-get install systemd");
             println!("SKIPPED: systemd-analyze is not available here ({e})");
             return None;
         }

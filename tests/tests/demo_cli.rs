@@ -9,6 +9,9 @@
 //! the test prints "SKIPPED: ..." and passes, unless the environment variable CI is set.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
 
+#[path = "../support/ci.rs"]
+mod ci;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -28,7 +31,7 @@ fn bins() -> Option<(PathBuf, PathBuf)> {
         return Some((planner, robot));
     }
     let why = format!("{} or {} not built (cargo test --workspace builds both)", planner.display(), robot.display());
-    assert!(std::env::var_os("CI").is_none(), "CI is set but {why}");
+    assert!(!ci::ci(), "CI is set but {why}");
     println!("SKIPPED: {why}");
     None
 }

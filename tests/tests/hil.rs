@@ -15,6 +15,9 @@
 //! back) the robot stays still until a new plan, which it then drives. Figures are printed as `HIL-FIGURE:` lines.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
 
+#[path = "../support/ci.rs"]
+mod ci;
+
 mod hil_support;
 
 use std::f64::consts::FRAC_PI_2;
@@ -55,7 +58,7 @@ fn hil_suite() {
     }
     let native = Path::new("/sys/class/net").join(IFACE).exists();
     if !native && let Some(why) = vm_tools_missing() {
-        assert!(std::env::var_os("CI").is_none(), "HIL suite cannot run under CI: {why}");
+        assert!(!ci::ci(), "HIL suite cannot run under CI: {why}");
         println!("SKIPPED: HIL suite: {why}");
         return;
     }
@@ -397,7 +400,7 @@ fn case_fault_kill_driver() {
 #[ignore = "needs vcan0: runs inside hil_suite"]
 fn case_fault_bus_down() {
     if !running_as_root() {
-        assert!(std::env::var_os("CI").is_none(), "case_fault_bus_down cannot run under CI: `ip link set {IFACE} down` needs root");
+        assert!(!ci::ci(), "case_fault_bus_down cannot run under CI: `ip link set {IFACE} down` needs root");
         println!("SKIPPED: case_fault_bus_down: `ip link set {IFACE} down` needs root");
         return;
     }

@@ -6,6 +6,9 @@
 //! scripted answer (`Connection: close`), like a model server behind a plain HTTP front end.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "../../../tests/support/ci.rs"]
+mod ci;
+
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -196,7 +199,7 @@ pub fn ffmpeg_or_skip(test: &str) -> bool {
         .map(|s| s.success())
         .unwrap_or(false);
     if !ok {
-        if std::env::var_os("CI").is_some() {
+        if ci::ci() {
             panic!("{test}: ffmpeg is required in CI (apt-get install ffmpeg)");
         }
         println!("SKIPPED: {test}: ffmpeg not found (apt-get install ffmpeg)");
@@ -253,7 +256,7 @@ pub fn standin_tools_or_skip(test: &str) -> bool {
         .map(|s| s.success())
         .unwrap_or(false);
     if !py {
-        if std::env::var_os("CI").is_some() {
+        if ci::ci() {
             panic!("{test}: python3 is required in CI");
         }
         println!("SKIPPED: {test}: python3 not found");

@@ -1,5 +1,8 @@
 //! Shared by the Python cross-check tests: find an interpreter with the packages a check needs.
 
+#[path = "../../../tests/support/ci.rs"]
+mod ci;
+
 use std::process::Command;
 
 /// The Python interpreter if it has `modules`; otherwise `None` after printing SKIPPED (or a
@@ -12,7 +15,7 @@ pub fn python_with(modules: &str) -> Option<String> {
         Err(e) => format!("cannot run `{py}`: {e}"),
     };
     let msg = format!("{reason}; install with `pip install -r .ci/requirements.txt`");
-    if std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && v != "false") {
+    if ci::ci() {
         panic!("CI is set and the cross-check cannot run: {msg}");
     }
     println!("SKIPPED: {msg}");
