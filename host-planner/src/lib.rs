@@ -19,6 +19,8 @@
 //!   limits (the built-in dreamer's motion);
 //! * [`dream`] — scene + refined task → generated video ([`dream::Dreamer`]; Cosmos-Predict 2.5
 //!   by command or HTTP in [`dream::cosmos`], the content-addressed [`dream::cache`]);
+//! * [`rng`] — the one seeded random number generator (RANSAC's samples, the built-in
+//!   dreamer's degradations);
 //! * [`cancel`] — the [`cancel::CancelToken`] that Ctrl-C sets and long stages poll;
 //! * [`trajectory`] — the robot's per-frame ground position (ground fit or the paper's IPPE),
 //!   through each frame's camera, filtered, smoothed, with heading and gap handling;
@@ -45,6 +47,7 @@ pub mod pipeline;
 pub mod plan_path;
 pub mod refine;
 pub mod report;
+pub mod rng;
 pub mod scene;
 pub mod trajectory;
 pub mod video;

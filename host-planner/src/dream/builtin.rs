@@ -40,8 +40,10 @@ use crate::geometry::camera::ResizeCrop;
 use crate::geometry::{Camera, PlanFrame};
 use crate::plan_path::motion::{plan_motion, MotionConfig};
 use crate::plan_path::PlannerConfig;
+use shared_types::geometry::wrap_angle_rad as wrap;
 use crate::refine::builtin::{body_box_px, heading_from_label};
 use crate::refine::ObjectRole;
+use crate::rng::SplitMix64 as SplitMix;
 use crate::scene::{find_objects, GroundObject, SegmentConfig};
 use crate::video::{VideoWriter, WriterOptions};
 
@@ -127,9 +129,6 @@ fn backend(message: impl Into<String>) -> DreamError {
     DreamError::Backend { backend: "builtin".into(), message: message.into() }
 }
 
-fn wrap(a: f64) -> f64 {
-    (a + PI).rem_euclid(2.0 * PI) - PI
-}
 
 /// Resize + crop an image as `t` says (bilinear, half-pixel centres).
 pub fn resample(img: &RgbImage, t: &ResizeCrop) -> RgbImage {
@@ -231,28 +230,6 @@ fn mix(a: [u8; 3], b: [u8; 3], t: f64) -> [u8; 3] {
     o
 }
 
-/// SplitMix64: a tiny seeded generator for the degradations (no dependency, same output everywhere).
-#[derive(Debug, Clone)]
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Standard normal (Box–Muller).
-    fn normal(&mut self) -> f64 {
-        let u1 = self.uniform().max(1e-300);
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (2.0 * PI * u2).cos()
-    }
-}
 
 /// The robot's appearance cut from the scene: pixels (frame coordinates) and alpha.
 struct Sprite {
@@ -523,7 +500,7 @@ impl Dreamer for BuiltinDreamer {
         let crf = cfg.degradation.as_ref().map_or(18, |d| d.crf);
         let mut writer = VideoWriter::create(&video_path, cfg.width, cfg.height, &WriterOptions { fps: cfg.fps, crf, preset: "veryfast".into() })
             .map_err(|e| backend(format!("cannot write the video: {e}")))?;
-        let mut rng = SplitMix(req.seed ^ 0xD7EA_4D0C_0FFE_E000);
+        let mut rng = SplitMix::new(req.seed ^ 0xD7EA_4D0C_0FFE_E000);
         let (mut drift_x, mut drift_y) = (0.0f64, 0.0f64);
         let (phase_x, phase_y) = (rng.uniform() * 2.0 * PI, rng.uniform() * 2.0 * PI);
         let mut drift_csv = String::from("frame,dx_px,dy_px\n");
@@ -594,9 +571,9 @@ mod tests {
 
     #[test]
     fn splitmix_is_seeded_and_normal_is_centred() {
-        let (mut a, mut b) = (SplitMix(7), SplitMix(7));
+        let (mut a, mut b) = (SplitMix::new(7), SplitMix::new(7));
         assert_eq!(a.next_u64(), b.next_u64());
-        let mut r = SplitMix(1);
+        let mut r = SplitMix::new(1);
         let xs: Vec<f64> = (0..20000).map(|_| r.normal()).collect();
         let mean = xs.iter().sum::<f64>() / xs.len() as f64;
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64;
@@ -623,7 +600,7 @@ mod tests {
         let b = blur(&RgbImage::from_pixel(9, 9, image::Rgb([50, 60, 70])), 1.0);
         assert!(b.pixels().all(|p| p.0 == [50, 60, 70]));
         let mut n = RgbImage::from_pixel(200, 200, image::Rgb([128, 128, 128]));
-        add_noise(&mut n, 3.0, &mut SplitMix(3));
+        add_noise(&mut n, 3.0, &mut SplitMix::new(3));
         let v: Vec<f64> = n.as_raw().iter().map(|&c| f64::from(c) - 128.0).collect();
         let sd = (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
         assert!((sd - 3.0).abs() < 0.3, "{sd}");

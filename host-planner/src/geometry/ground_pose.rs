@@ -274,12 +274,8 @@ impl GroundFit {
     }
 }
 
-/// Wraps an angle to `(−π, π]`.
-pub fn wrap_angle(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    let w = a - t * ((a + std::f64::consts::PI) / t).floor();
-    if w <= -std::f64::consts::PI { w + t } else { w }
-}
+/// Wraps an angle to `(−π, π]`: the workspace's one convention, [`shared_types::geometry::wrap_angle_rad`].
+pub use shared_types::geometry::wrap_angle_rad as wrap_angle;
 
 /// Fits the ground pose of a robot with body `body` to the detection `detection`.
 pub fn fit_ground_pose(

@@ -7,7 +7,7 @@
 //! * Scoring is MSAC (sum of `min(r², t²)`), ties broken by nothing: the first best model wins;
 //!   the inlier count drives the adaptive number of iterations
 //!   `N = log(1 − confidence) / log(1 − wˢ)` (w: best inlier ratio, s: sample size).
-//! * Sampling uses a small SplitMix64/xorshift generator seeded from the config, so results are
+//! * Sampling uses the planner's seeded generator ([`crate::rng::SplitMix64`]) seeded from the config, so results are
 //!   identical across platforms and crate versions.
 //! * All buffers live in a [`RansacWorkspace`] sized before the loop; the loop does not allocate
 //!   (the estimator's `fit` pushes into a `Vec` reserved to [`Estimator::MAX_MODELS`]).
@@ -237,32 +237,7 @@ impl Ransac {
     }
 }
 
-/// SplitMix64: tiny, seedable, good enough for sampling.
-#[derive(Debug, Clone)]
-pub struct SplitMix64 {
-    state: u64,
-}
-
-impl SplitMix64 {
-    /// A generator from `seed`.
-    pub fn new(seed: u64) -> Self {
-        Self { state: seed }
-    }
-
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `0..n` (Lemire's multiply-shift; the bias is below 2⁻³² for the sizes here).
-    pub fn below(&mut self, n: usize) -> usize {
-        ((u128::from(self.next_u64()) * n as u128) >> 64) as usize
-    }
-}
+pub use crate::rng::SplitMix64;
 
 /// Fills `out` with distinct indices in `0..n` (`out.len() ≤ n`).
 fn sample_distinct(rng: &mut SplitMix64, n: usize, out: &mut [usize]) {

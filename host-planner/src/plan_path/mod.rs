@@ -21,12 +21,12 @@ pub mod motion;
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
-use std::f64::consts::PI;
 
 use hw_config::robot::Limits;
 
 use crate::geometry::polyline;
 use crate::scene::Footprint;
+use shared_types::geometry::wrap_angle_rad as wrap;
 
 /// An obstacle for the planner.
 #[derive(Debug, Clone, PartialEq)]
@@ -342,9 +342,6 @@ fn search(grid: &mut Grid<'_>, s: [f64; 2], g: [f64; 2], side_penalty: f64) -> O
     Some(raw)
 }
 
-fn wrap(a: f64) -> f64 {
-    (a + PI).rem_euclid(2.0 * PI) - PI
-}
 
 /// Time (s) and angle-at-time of a rest-to-rest turn by `delta` (rad) with trapezoidal ramps.
 fn turn_profile(delta: f64, w_max: f64, alpha: f64) -> (f64, impl Fn(f64) -> f64) {

@@ -28,7 +28,6 @@
 //! A command it cannot ground fails with [`RefineError::NotGrounded`], naming what is missing and
 //! what was found: "no blue object found in the scene; found: red box, green cylinder".
 
-use std::f64::consts::PI;
 
 use hw_config::robot::RobotKind;
 use hw_config::RobotConfig;
@@ -40,6 +39,7 @@ use crate::detect::{DetectError, Detector, DetectorConfig};
 use crate::geometry::{Camera, PlanFrame};
 use crate::geometry::ground_pose::{fit_ground_pose, BodyBox, BoundingBox, GroundFitConfig, YawPrior};
 use crate::scene::{find_objects, ColourName, GroundObject, SegmentConfig, ShapeName};
+use shared_types::geometry::wrap_angle_rad as wrap;
 
 /// The model name the built-in reports (so every record says what produced it).
 pub const MODEL: &str = "builtin-rules (classical stand-in for Qwen2.5-VL-7B: command parsing + colour segmentation)";
@@ -521,9 +521,6 @@ pub fn heading_from_label(label: &str) -> f64 {
         .map_or(0.0, f64::to_radians)
 }
 
-fn wrap(a: f64) -> f64 {
-    (a + PI).rem_euclid(2.0 * PI) - PI
-}
 
 fn list(labels: &[String]) -> String {
     match labels.len() {
