@@ -9,7 +9,7 @@
 //!
 //! Frames and units: `image_px` and `bbox_px` are pixels of the **captured** scene image (not of a
 //! generated frame; see [`crate::dream::Dream::transform`] for that mapping), origin top-left,
-//! x right, y down. `ground_m` is `(x, y)` in the **plan frame** (metres; DESIGN.md), filled only
+//! x right, y down. `ground_m` is `(x, y)` in the **plan frame** (metres; [`crate::geometry::plan_frame`]), filled only
 //! by a backend that can project to the ground (the pipeline may fill it later from `image_px`
 //! with the camera file). Speeds in m/s, distances in m, angles in degrees (they are prompt
 //! vocabulary, not control inputs).
@@ -347,6 +347,36 @@ pub enum RefineError {
         /// What went wrong.
         message: String,
     },
+}
+
+/// The refiner backends [`backend_by_name`] knows, as named on the command line.
+pub const BACKENDS: [&str; 2] = ["builtin", "openai"];
+
+/// Why [`backend_by_name`] could not make a refiner.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BackendError {
+    /// No backend has this name.
+    #[error("--refiner {name}: unknown backend (builtin or openai)")]
+    Unknown {
+        /// The name asked for.
+        name: String,
+    },
+    /// The backend's options are unusable.
+    #[error(transparent)]
+    Setup(#[from] RefineError),
+}
+
+/// The refiner called `name` ([`BACKENDS`]) with its `key=value` options: `builtin` (offline;
+/// it finds the robot in the scene with `detector`, the same detector the extraction uses) or
+/// `openai` (a VLM behind an OpenAI-compatible server, [`openai::OpenAiConfig::with_options`]).
+pub fn backend_by_name(name: &str, options: &[String], detector: &crate::detect::DetectorConfig) -> Result<Box<dyn Refiner>, BackendError> {
+    use builtin::{BuiltinRefiner, BuiltinRefinerConfig};
+    use openai::{OpenAiConfig, OpenAiRefiner};
+    match name {
+        "builtin" => Ok(Box::new(BuiltinRefiner::new(BuiltinRefinerConfig { detector: Some(detector.clone()), ..BuiltinRefinerConfig::default() }))),
+        "openai" => Ok(Box::new(OpenAiRefiner::new(OpenAiConfig::default().with_options(options)?)?)),
+        other => Err(BackendError::Unknown { name: other.to_string() }),
+    }
 }
 
 /// A refinement backend.
