@@ -80,6 +80,7 @@ fn plan_args(a: &DemoArgs) -> Result<PlanArgs, (u8, String)> {
         dreamer: "builtin".into(),
         dreamer_opts: Vec::new(),
         seed: 0,
+        dreams: 1,
         // The built-in dreamer is cheap and deterministic: the demo always runs it.
         no_cache: true,
         cache_dir: None,

@@ -33,12 +33,33 @@ pub struct ExtractArgs {
     /// Ground-truth CSV of the robot (`frame,t,x,y,yaw`, plan frame), to score the extraction.
     #[arg(long, value_name = "CSV")]
     pub ground_truth: Option<PathBuf>,
+    /// Where the robot's path must end, plan frame: `X,Y` or `X,Y,RADIUS` in metres (radius
+    /// 0.3 m unless given); the dream check rejects a video whose path ends farther away.
+    #[arg(long, value_name = "X,Y[,RADIUS]", value_parser = parse_goal)]
+    pub expect_goal: Option<host_planner::verify::GoalRegion>,
     /// Detector.
     #[command(flatten)]
     pub detector: DetectorArgs,
     /// Extraction.
     #[command(flatten)]
     pub extraction: ExtractionArgs,
+}
+
+/// `X,Y[,RADIUS]` in metres.
+fn parse_goal(s: &str) -> Result<host_planner::verify::GoalRegion, String> {
+    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>().map_err(|_| format!("{p:?} is not a number"))).collect::<Result<_, _>>()?;
+    let (x, y, r) = match v.as_slice() {
+        [x, y] => (*x, *y, 0.3),
+        [x, y, r] => (*x, *y, *r),
+        _ => return Err(format!("expected X,Y or X,Y,RADIUS in metres, got {s:?}")),
+    };
+    if !(x.is_finite() && y.is_finite() && x.abs() <= 1000.0 && y.abs() <= 1000.0) {
+        return Err(format!("X and Y must be finite and within ±1000 m, got {x}, {y}"));
+    }
+    if !(r.is_finite() && r > 0.0 && r <= 100.0) {
+        return Err(format!("RADIUS must be > 0 and <= 100 m, got {r}"));
+    }
+    Ok(host_planner::verify::GoalRegion { x_m: x, y_m: y, radius_m: r })
 }
 
 /// The robot and camera files, or the message naming the file and field at fault.
@@ -86,6 +107,7 @@ pub fn run(a: &ExtractArgs) -> ExitCode {
         plan_id: (created_unix_ms / 1000) as u32,
         created_unix_ms,
         dreamed: None,
+        expect: host_planner::verify::Expectation { goal: a.expect_goal, ..Default::default() },
         cancel: &cancel,
         progress: &mut |stage, done, total| progress.stage(stage, done, total),
     });

@@ -46,9 +46,13 @@ pub struct PlanArgs {
     /// Dreamer setting `key=value` (repeatable).
     #[arg(long = "dreamer-opt", value_name = "KEY=VALUE")]
     pub dreamer_opts: Vec<String>,
-    /// Generation seed.
+    /// Generation seed (candidate k of --dreams uses SEED + k).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Dream up to N candidates, stopping at the first the dream check accepts (1..=16); every
+    /// candidate's verdict is in report.json's `candidates` (the others under OUT/candidates/).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
+    pub dreams: u32,
     /// Generate a new dream even when the cache holds one for the same request.
     #[arg(long)]
     pub no_cache: bool,
@@ -86,6 +90,8 @@ pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
         dream_cache: a.cache_dir.clone().or_else(DreamCache::default_dir),
         refresh_cache: a.no_cache,
         seed: a.seed,
+        dreams: a.dreams,
+        thresholds: host_planner::verify::Thresholds::default(),
         detector,
         boxes: a.detector.boxes.clone(),
         settings: ExtractSettings {

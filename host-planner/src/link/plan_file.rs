@@ -77,6 +77,10 @@ pub struct PlanFile {
     pub goal_tolerance_m: f64,
     /// Speed limit, m/s.
     pub max_speed_m_s: f64,
+    /// Set when the dream check rejected the dream this plan came from: why. Such a file is
+    /// kept for inspection (under `rejected/`), and [`PlanFile::to_plan`] refuses it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rejected: Option<String>,
 }
 
 /// Why a plan file could not be used.
@@ -101,6 +105,14 @@ pub enum PlanFileError {
         file: String,
         /// The problem.
         source: ValidationError,
+    },
+    /// The plan comes from a dream the dream check rejected.
+    #[error("{file}: not sendable: the dream it came from was rejected ({reason}); see report.json's verification, or plan again")]
+    Rejected {
+        /// The file.
+        file: String,
+        /// Why the dream was rejected.
+        reason: String,
     },
     /// The file could not be read.
     #[error("{file}: {source}")]
@@ -144,6 +156,9 @@ impl PlanFile {
 
     /// The wire plan (quantised and validated); `file` names the file in errors.
     pub fn to_plan(&self, file: &str) -> Result<Plan, PlanFileError> {
+        if let Some(reason) = &self.rejected {
+            return Err(PlanFileError::Rejected { file: file.into(), reason: reason.clone() });
+        }
         let inv = |source| PlanFileError::Invalid { file: file.into(), source };
         let robot = RobotName::try_from(self.robot.as_str()).map_err(|e| inv(ValidationError::RobotName(e)))?;
         let start = PoseMm::from_metres(self.start.x_m, self.start.y_m, self.start.yaw_rad).map_err(inv)?;
@@ -205,6 +220,7 @@ impl PlanFile {
                 .collect(),
             goal_tolerance_m: f64::from(plan.goal_tolerance_mm) / 1000.0,
             max_speed_m_s: f64::from(plan.max_speed_mm_s) / 1000.0,
+            rejected: None,
         }
     }
 }

@@ -10,6 +10,7 @@ use std::time::Instant;
 use hw_config::{CameraConfig, RobotConfig};
 use shared_types::planner_to_robot::Plan;
 
+use super::check::check;
 use super::locate::{locate, Located};
 use super::observe::{observe, Inputs, Observed};
 use super::outputs::{write_outputs, Staged};
@@ -24,6 +25,7 @@ use crate::link::plan_file::PlanFile;
 use crate::refine::RefinedTask;
 use crate::report::write_bytes;
 use crate::trajectory::{compare_with_truth, Observation, Trajectory, TrajectoryConfig, TruthErrors};
+use crate::verify::{Expectation, Verification};
 
 /// Everything an extraction needs.
 pub struct ExtractRequest<'a> {
@@ -60,6 +62,8 @@ pub struct ExtractRequest<'a> {
     /// The refine and dream stages that made the video, when it was dreamed (report.json's
     /// `task`, `dream`, `scene_image` and their timings).
     pub dreamed: Option<Dreamed>,
+    /// What the dream check holds the video to (goal region, objects, bounds).
+    pub expect: Expectation,
     /// Ctrl-C.
     pub cancel: &'a CancelToken,
     /// Progress: `(stage, done, total)`.
@@ -108,6 +112,8 @@ pub struct ExtractOutcome {
     pub observations: Vec<Observation>,
     /// The camera of the video's frames.
     pub camera: Camera,
+    /// The dream check (passed: an outcome is returned only for an accepted video).
+    pub verification: Verification,
 }
 
 /// Seconds per stage, summed over the calls of each stage, in the stages' alphabetical order.
@@ -145,20 +151,32 @@ pub fn extract(mut req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineEr
     let t = timer.start();
     let routed = route(&req, &found.trajectory)?;
     timer.add("path", t);
+    let t = timer.start();
+    let verification = check(&req, &inputs, &seen, &found);
+    timer.add("verify", t);
+    let rejected = !verification.passed;
     let truth = inputs.truth.as_ref().and_then(|tr| compare_with_truth(&found.trajectory.points, tr));
-    let staged = write_outputs(&mut req, &inputs, &mut seen, &found, &routed, &mut timer)?;
+    let staged = write_outputs(&mut req, &inputs, &mut seen, &found, &routed, rejected, &mut timer)?;
     // report.json and the plan, last.
     let mut timings: Vec<(String, f64)> = req.dreamed.as_ref().map(|d| d.timings().to_vec()).unwrap_or_default();
     let upstream_s: f64 = timings.iter().map(|(_, s)| s).sum();
     timings.extend(timer.rows.iter().map(|(k, v)| ((*k).to_string(), *v)));
     let total_s = started.elapsed().as_secs_f64() + upstream_s;
-    let report = build_report(&req, &inputs, &seen, &found, &routed, truth, &staged, &timings, total_s);
+    let mut report = build_report(&req, &inputs, &seen, &found, &routed, truth, &staged, &timings, total_s);
+    report.verification = Some(verification.clone());
     let Staged { staging, .. } = staged;
     write_bytes(&staging.path("report.json"), report.to_json()?.as_bytes())?;
-    write_bytes(&staging.path("plan.json"), PlanFile::from_plan(&routed.plan).to_json().as_bytes())?;
+    let mut plan_file = PlanFile::from_plan(&routed.plan);
+    if rejected {
+        plan_file.rejected = Some(verification.summary());
+    }
+    write_bytes(&staging.plan_path("plan.json", rejected)?, plan_file.to_json().as_bytes())?;
     let files = staging.commit()?;
+    if rejected {
+        return Err(PipelineError::DreamRejected { out: req.out.to_path_buf(), verification: Box::new(verification) });
+    }
     let Located { observations, trajectory, .. } = found;
-    Ok(ExtractOutcome { plan: routed.plan, trajectory, files, report, truth, timings, camera_poses: seen.poses, observations, camera: inputs.camera })
+    Ok(ExtractOutcome { plan: routed.plan, trajectory, files, report, truth, timings, camera_poses: seen.poses, observations, camera: inputs.camera, verification })
 }
 
 /// Stage 5: the report of the run.
@@ -235,5 +253,7 @@ fn build_report(
         task: dreamed.as_ref().map(|d| d.task.clone()),
         dream: dreamed.map(|d| d.dream),
         execution: None,
+        verification: None,
+        candidates: Vec::new(),
     }
 }

@@ -77,8 +77,13 @@ pub struct PlanRequest<'a> {
     pub dream_cache: Option<PathBuf>,
     /// Dream anew even when the cache holds a dream for the request (and store the new one).
     pub refresh_cache: bool,
-    /// Generation seed.
+    /// Generation seed (candidate `k` of `dreams` uses `seed + k`).
     pub seed: u64,
+    /// Dream up to this many candidates (at least 1), stopping at the first the dream check
+    /// accepts; each candidate's verdict is in report.json's `candidates`.
+    pub dreams: u32,
+    /// The dream check's bounds.
+    pub thresholds: crate::verify::Thresholds,
     /// The detector (the built-in refiner finds the robot with it too).
     pub detector: DetectorConfig,
     /// A box CSV to take the robot's boxes from instead of the detector.
@@ -173,7 +178,7 @@ pub fn dream_camera(captured: &CameraConfig, dream: &Dream) -> CameraConfig {
 }
 
 /// Runs refine → dream → extract (see the module doc).
-pub fn plan_from_scene(req: PlanRequest<'_>) -> Result<ExtractOutcome, PlanError> {
+pub fn plan_from_scene(mut req: PlanRequest<'_>) -> Result<ExtractOutcome, PlanError> {
     let scene_bytes = read_scene(req.scene_image)?;
     crate::report::check_writable(req.out)?;
     // A missing detector fails before the refiner and the dreamer spend anything.
@@ -198,10 +203,93 @@ pub fn plan_from_scene(req: PlanRequest<'_>) -> Result<ExtractOutcome, PlanError
     };
     let refine_s = t.elapsed().as_secs_f64();
     (req.note)(&format!("refined: {}", task.prompt));
-    let dream_dir = req.out.join("dream");
-    (req.note)(&format!("dream ({}) into {}", dreamer.name(), dream_dir.display()));
+    let n = req.dreams.max(1);
+    let mut candidates: Vec<Candidate> = Vec::new();
+    for k in 0..n {
+        // One candidate: the whole run in `out` (and its dream in `out/dream`) when one dream is
+        // asked for, else in `out/candidates/<k>`, moved up to `out` when it is accepted.
+        let out = if n == 1 { req.out.to_path_buf() } else { req.out.join("candidates").join(k.to_string()) };
+        let seed = req.seed.wrapping_add(u64::from(k));
+        let t = Instant::now();
+        let result = candidate(&mut req, dreamer.as_ref(), &task, refine_s, seed, &out);
+        let seconds = t.elapsed().as_secs_f64();
+        match result {
+            Ok(mut outcome) => {
+                candidates.push(Candidate { index: k, seed, accepted: true, reason: None, seconds, folder: out.display().to_string() });
+                (req.note)(&format!("dream {}/{n} (seed {seed}) accepted", k + 1));
+                if n > 1 {
+                    outcome.files = promote(&out, req.out)?;
+                    for c in &mut candidates {
+                        if c.index == k {
+                            c.folder = req.out.display().to_string();
+                        }
+                    }
+                }
+                outcome.report.candidates = candidates;
+                crate::report::write_bytes(&req.out.join("report.json"), outcome.report.to_json().map_err(PipelineError::from)?.as_bytes()).map_err(PipelineError::from)?;
+                return Ok(outcome);
+            }
+            Err(PlanError::Extract(PipelineError::DreamRejected { out: o, verification })) => {
+                (req.note)(&format!("dream {}/{n} (seed {seed}) {}", k + 1, verification.summary()));
+                candidates.push(Candidate { index: k, seed, accepted: false, reason: Some(verification.summary()), seconds, folder: o.display().to_string() });
+                if k + 1 == n {
+                    write_candidates(req.out, &candidates)?;
+                    return Err(PipelineError::DreamRejected { out: o, verification }.into());
+                }
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    // n >= 1: the loop returned.
+    Err(PlanError::Cancelled)
+}
+
+/// One dream candidate's verdict (report.json's `candidates`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Candidate {
+    /// 0-based.
+    pub index: u32,
+    /// Its seed.
+    pub seed: u64,
+    /// Whether the dream check accepted it.
+    pub accepted: bool,
+    /// Why it was rejected.
+    pub reason: Option<String>,
+    /// Dream and extraction time, s.
+    pub seconds: f64,
+    /// Where its outputs are.
+    pub folder: String,
+}
+
+fn write_candidates(out: &Path, c: &[Candidate]) -> Result<(), PlanError> {
+    let text = serde_json::to_string_pretty(c).unwrap_or_default();
+    crate::report::write_bytes(&out.join("candidates.json"), text.as_bytes()).map_err(|e| PlanError::Extract(PipelineError::from(e)))
+}
+
+/// Moves an accepted candidate's files up into `out` (replacing an earlier run's); the paths.
+fn promote(from: &Path, out: &Path) -> Result<Vec<PathBuf>, PlanError> {
+    let io = |p: &Path, e: std::io::Error| PlanError::Output(ReportError::Io { path: p.to_path_buf(), message: e.to_string() });
+    let mut files = Vec::new();
+    let mut names: Vec<_> = std::fs::read_dir(from).map_err(|e| io(from, e))?.filter_map(|e| e.ok().map(|e| e.file_name())).collect();
+    // The plan files last, as everywhere.
+    names.sort_by_key(|n| (crate::report::PLAN_FILES.iter().any(|p| std::ffi::OsStr::new(p) == n.as_os_str()), n.clone()));
+    for name in names {
+        let (src, dst) = (from.join(&name), out.join(&name));
+        if dst.is_dir() {
+            std::fs::remove_dir_all(&dst).map_err(|e| io(&dst, e))?;
+        }
+        std::fs::rename(&src, &dst).map_err(|e| io(&dst, e))?;
+        files.push(dst);
+    }
+    Ok(files)
+}
+
+/// Dreams one candidate with `seed` into `out/dream` and extracts it into `out`.
+fn candidate(req: &mut PlanRequest<'_>, dreamer: &dyn Dreamer, task: &crate::refine::RefinedTask, refine_s: f64, seed: u64, out: &Path) -> Result<ExtractOutcome, PlanError> {
+    let dream_dir = out.join("dream");
+    (req.note)(&format!("dream ({}, seed {seed}) into {}", dreamer.name(), dream_dir.display()));
     let t = Instant::now();
-    let dream_req = DreamRequest { scene_path: req.scene_image, task: &task, camera: req.camera, robot: req.robot, seed: req.seed, out_dir: &dream_dir, cancel: req.cancel };
+    let dream_req = DreamRequest { scene_path: req.scene_image, task, camera: req.camera, robot: req.robot, seed, out_dir: &dream_dir, cancel: req.cancel };
     let dream = match dreamer.dream(&dream_req) {
         Ok(d) => d,
         Err(DreamError::Cancelled) => return Err(PlanError::Cancelled),
@@ -209,31 +297,37 @@ pub fn plan_from_scene(req: PlanRequest<'_>) -> Result<ExtractOutcome, PlanError
     };
     let dream_s = t.elapsed().as_secs_f64();
     let frame_camera = dream_camera(req.camera, &dream);
-    let s = req.settings;
+    let s = req.settings.clone();
     let video = dream.video.clone();
     let ground_truth = dream.ground_truth.clone();
     let requested_speed_m_s = s.speed_m_s.or(task.speed_m_s);
+    // The task's objects are grounded in the captured photo's plan frame: the first camera's.
+    let expect = match crate::geometry::PlanFrame::from_config(req.camera) {
+        Ok(plan) => crate::verify::expectation_from_task(task, &crate::geometry::Camera::from_config(req.camera), &plan, req.robot.body.length_m, req.thresholds),
+        Err(_) => crate::verify::Expectation { thresholds: req.thresholds, ..Default::default() },
+    };
     Ok(extract(ExtractRequest {
         video: &video,
         camera_file: req.camera_file,
         camera: &frame_camera,
         robot_file: req.robot_file,
         robot: req.robot,
-        detections: match req.boxes {
-            Some(b) => DetectionSource::BoxesFile(b),
-            None => DetectionSource::Model(req.detector),
+        detections: match &req.boxes {
+            Some(b) => DetectionSource::BoxesFile(b.clone()),
+            None => DetectionSource::Model(req.detector.clone()),
         },
         trajectory: s.trajectory,
         camera_motion: s.camera_motion,
-        out: req.out,
+        out,
         ground_truth: ground_truth.as_deref(),
         annotate_video: s.annotate_video,
         requested_speed_m_s,
         goal_tolerance_m: s.goal_tolerance_m,
         plan_id: s.plan_id,
         created_unix_ms: s.created_unix_ms,
-        dreamed: Some(Dreamed { scene_image: req.scene_image.to_path_buf(), task, dream, refine_s, dream_s }),
+        dreamed: Some(Dreamed { scene_image: req.scene_image.to_path_buf(), task: task.clone(), dream, refine_s, dream_s }),
+        expect,
         cancel: req.cancel,
-        progress: req.progress,
+        progress: &mut *req.progress,
     })?)
 }

@@ -6,6 +6,7 @@
 //! | detect + camera motion | [`observe`] | the video, the detector (or a box file), the first frame's camera | per-frame detections, per-frame camera poses, the first frame |
 //! | robot trajectory | [`locate`] | detections, camera poses, the robot file's body box | the tracked boxes ([`Observation`]s) and the filtered ground [`Trajectory`] (plan frame, m, s, rad) |
 //! | plan | [`route`] | the trajectory, the robot's limits, the camera's mount | the resampled path with its speed profile and the wire [`Plan`] |
+//! | dream check | [`check`] | detections, camera poses, trajectory, the robot's limits, the expected goal and objects | the [`crate::verify::Verification`]: every check's figure, bound and verdict; a rejected video's plan goes under `rejected/` and the run ends with [`PipelineError::DreamRejected`] |
 //! | outputs | [`outputs`] | all of the above | trajectory.csv, plan.bin, overlay.png, plot.png, annotated.mp4 in the staging folder |
 //! | report | [`report`] | all of the above | the typed [`report::Report`] (report.json), then plan.json, committed last |
 //!
@@ -21,6 +22,7 @@
 //! pyramid and per-frame boxes and poses are all that is kept, so memory does not grow with the
 //! video's length beyond a few hundred bytes per frame. A second pass over the video draws `annotated.mp4`.
 
+pub mod check;
 mod extract;
 pub mod from_scene;
 mod io;
@@ -73,6 +75,10 @@ pub mod exit_code {
     /// The robot could not be reached or did not answer in time (`send`, `watch`, `stop`,
     /// `cancel`, `ping`).
     pub const LINK_FAILED: u8 = 10;
+    /// The dream check rejected the video (`plan`, `extract`, `demo`): report.json's
+    /// `verification` says which check failed; the plan files are under `rejected/` and `send`
+    /// refuses them.
+    pub const DREAM_REJECTED: u8 = 11;
     /// Cancelled (Ctrl-C).
     pub const CANCELLED: u8 = 130;
 }
@@ -162,6 +168,14 @@ pub enum PipelineError {
     /// The user cancelled.
     #[error("cancelled")]
     Cancelled,
+    /// The dream check rejected the video; the outputs are in `out` (the plan under `rejected/`).
+    #[error("dream {}; outputs in {}, the plan (not sendable) under {}/rejected/", verification.summary(), out.display(), out.display())]
+    DreamRejected {
+        /// The output folder.
+        out: PathBuf,
+        /// The checks.
+        verification: Box<crate::verify::Verification>,
+    },
 }
 
 impl PipelineError {
@@ -184,6 +198,7 @@ impl PipelineError {
             Self::Trajectory { .. } | Self::Path(_) | Self::CameraMotion(_) => exit_code::EXTRACTION_FAILED,
             Self::Report(_) => exit_code::OUTPUT_FAILED,
             Self::Cancelled => exit_code::CANCELLED,
+            Self::DreamRejected { .. } => exit_code::DREAM_REJECTED,
         }
     }
 }

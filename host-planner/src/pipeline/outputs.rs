@@ -32,11 +32,12 @@ const TRAJECTORY_RGB: [u8; 3] = [40, 120, 255];
 const PATH_RGB: [u8; 3] = [255, 140, 0];
 
 /// Runs stage 4 (see the module doc).
-pub fn write_outputs(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &mut Observed, found: &Located, routed: &Routed, timer: &mut Timer) -> Result<Staged, PipelineError> {
+/// With `rejected` (the dream check failed) `plan.bin` goes under `rejected/`.
+pub fn write_outputs(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &mut Observed, found: &Located, routed: &Routed, rejected: bool, timer: &mut Timer) -> Result<Staged, PipelineError> {
     let t = timer.start();
     let staging = Staging::new(req.out)?;
     write_bytes(&staging.path("trajectory.csv"), trajectory_csv(&found.trajectory.points).as_bytes())?;
-    write_bytes(&staging.path("plan.bin"), &plan_body(&routed.plan)?)?;
+    write_bytes(&staging.plan_path("plan.bin", rejected)?, &plan_body(&routed.plan)?)?;
     let path_xy: Vec<(f64, f64)> = routed.path.points.iter().map(|p| (p.x_m, p.y_m)).collect();
     if let Some(rgb) = seen.first_rgb.take() {
         overlay(&staging, inputs, seen, found, &path_xy, rgb)?;

@@ -66,6 +66,12 @@ pub struct Report {
     /// The plan's run on a simulated robot (`demo --execute` only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub execution: Option<ExecutionReport>,
+    /// The dream check: every check's figure, bound and verdict.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub verification: Option<crate::verify::Verification>,
+    /// Every dream candidate of `plan --dreams N` (N > 1, or the run of one) and its verdict.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub candidates: Vec<super::from_scene::Candidate>,
 }
 
 /// `inputs`: the files and choices of the run.

@@ -68,6 +68,8 @@ pub struct Staging {
 
 /// Files that make up the plan (removed at the start of a run, renamed into place last).
 pub const PLAN_FILES: [&str; 2] = ["plan.bin", "plan.json"];
+/// Where a run whose dream the check rejected keeps its plan files (not sendable).
+pub const REJECTED_DIR: &str = "rejected";
 
 /// Removes an earlier run's plan files from `out` (a run calls this before anything can fail,
 /// so that a failed run never leaves a plan behind that looks like its own).
@@ -77,6 +79,10 @@ pub fn remove_plan_files(out: &Path) -> Result<(), ReportError> {
         if p.exists() {
             std::fs::remove_file(&p).map_err(|e| io_err(&p, e))?;
         }
+    }
+    let rejected = out.join(REJECTED_DIR);
+    if rejected.is_dir() {
+        std::fs::remove_dir_all(&rejected).map_err(|e| io_err(&rejected, e))?;
     }
     Ok(())
 }
@@ -97,6 +103,17 @@ impl Staging {
     /// Where to write `name` for now.
     pub fn path(&self, name: &str) -> PathBuf {
         self.dir.join(name)
+    }
+
+    /// Where to write plan file `name` for now: beside the others, or under [`REJECTED_DIR`]
+    /// (created) when the dream was rejected.
+    pub fn plan_path(&self, name: &str, rejected: bool) -> Result<PathBuf, ReportError> {
+        if !rejected {
+            return Ok(self.path(name));
+        }
+        let dir = self.dir.join(REJECTED_DIR);
+        std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+        Ok(dir.join(name))
     }
 
     /// The final folder.

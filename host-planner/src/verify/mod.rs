@@ -190,6 +190,18 @@ impl Default for Thresholds {
     }
 }
 
+/// What a run expects of its video, beside the robot file: the goal region and the objects'
+/// footprints when the task or the user gives them, and the bounds.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Expectation {
+    /// Where the path must end.
+    pub goal: Option<GoalRegion>,
+    /// The objects on the ground.
+    pub obstacles: Vec<Footprint>,
+    /// The bounds.
+    pub thresholds: Thresholds,
+}
+
 /// Everything the checks look at.
 #[derive(Debug, Clone)]
 pub struct Evidence<'a> {
@@ -622,3 +634,47 @@ mod tests {
         assert!((c.signed_distance(3.0, 4.0) - 4.0).abs() < 1e-12);
     }
 }
+
+/// What a refined task expects of its dream: the goal region around the target (its ground
+/// position, widened by its footprint, the robot's half length, the stop distance — 0.3 m when
+/// the task states none — and [`TARGET_SLACK_M`]) and every grounded object's footprint as a
+/// circle (its centre on the ground; its radius half the ground width under its image box's
+/// bottom edge, at least [`MIN_OBJECT_RADIUS_M`]). Objects without a ground position are left
+/// out; so is the robot.
+pub fn expectation_from_task(
+    task: &crate::refine::RefinedTask,
+    camera: &crate::geometry::Camera,
+    plan: &crate::geometry::PlanFrame,
+    robot_length_m: f64,
+    thresholds: Thresholds,
+) -> Expectation {
+    use crate::refine::ObjectRole;
+    let radius = |o: &crate::refine::SceneObject| -> f64 {
+        let r = o.bbox_px.and_then(|b| {
+            let l = plan.ground_from_pixel(camera, &nalgebra::Point2::new(b[0], b[3])).ok()?;
+            let r = plan.ground_from_pixel(camera, &nalgebra::Point2::new(b[2], b[3])).ok()?;
+            Some(0.5 * (l - r).norm())
+        });
+        r.filter(|v| v.is_finite()).unwrap_or(MIN_OBJECT_RADIUS_M).max(MIN_OBJECT_RADIUS_M)
+    };
+    let obstacles = task
+        .grounding
+        .iter()
+        .filter(|g| g.role != ObjectRole::Robot)
+        .filter_map(|g| {
+            let [x, y] = g.object.ground_m?;
+            Some(Footprint::Circle { name: g.object.label.clone(), x_m: x, y_m: y, radius_m: radius(&g.object) })
+        })
+        .collect();
+    let goal = task.target.as_ref().and_then(|t| {
+        let [x, y] = t.ground_m?;
+        let reach = radius(t) + 0.5 * robot_length_m + task.stop_distance_m.unwrap_or(0.3) + TARGET_SLACK_M;
+        Some(GoalRegion { x_m: x, y_m: y, radius_m: reach })
+    });
+    Expectation { goal, obstacles, thresholds }
+}
+
+/// See [`expectation_from_task`], m.
+pub const TARGET_SLACK_M: f64 = 0.3;
+/// See [`expectation_from_task`], m.
+pub const MIN_OBJECT_RADIUS_M: f64 = 0.05;

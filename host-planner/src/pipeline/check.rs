@@ -1,0 +1,72 @@
+//! Stage 3b of the extraction, the dream check: the measurements of stages 1–3 become the
+//! [`Evidence`] of [`crate::verify`], which says whether the video shows what a real robot of
+//! this robot file could do, as asked.
+//!
+//! In: the [`Observed`] camera poses, the [`Located`] boxes and trajectory (plan frame, m, s,
+//! rad), the [`Inputs`] (camera, body box), the robot's limits, and what the task expects (a
+//! goal region, the objects' footprints) from the request. Out: a [`Verification`].
+//!
+//! Per frame: the smoothed position and heading; the raw measurement (also when the filter
+//! rejected it: a teleport is what it would reject); whether the box was detected; the pose
+//! fit's residual; the detected box's height over the height of the body box projected at the
+//! fitted pose through that frame's camera (the apparent size); and whether the camera-motion fit
+//! held (a tracked frame, the reference frame, or a scene too bare to show motion).
+
+use super::extract::ExtractRequest;
+use super::locate::Located;
+use super::observe::{Inputs, Observed};
+use crate::camera_motion::MotionStatus;
+use crate::geometry::ground_pose::GroundPose;
+use crate::trajectory::BoxSource;
+use crate::verify::{verify, Evidence, FrameEvidence, Limits, Verification};
+
+/// Runs the dream check (see the module doc).
+pub fn check(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: &Located) -> Verification {
+    let frames: Vec<FrameEvidence> = found
+        .trajectory
+        .points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let obs = found.observations.get(i);
+            let pose = seen.poses.get(i);
+            let detected = obs.is_some_and(|o| o.source == BoxSource::Detected);
+            let size_ratio = match (obs.and_then(|o| o.bbox), pose) {
+                (Some(b), Some(c)) if detected => {
+                    let fitted = GroundPose { x_m: p.x_m, y_m: p.y_m, yaw_rad: p.yaw_rad };
+                    inputs.body.image_box(&inputs.camera, &c.plan_frame(), &fitted).map(|pred| {
+                        let h = pred.v_max_px - pred.v_min_px;
+                        if h > 1.0 { (b.v_max_px - b.v_min_px) / h } else { f64::NAN }
+                    })
+                }
+                _ => None,
+            };
+            let (camera_held, camera_rms_px) = match pose.map(|c| (c.status, c.reprojection_rms_px)) {
+                Some((MotionStatus::Tracked, rms)) => (true, Some(rms)),
+                Some((MotionStatus::Reference | MotionStatus::Unobservable, _)) => (true, None),
+                Some((MotionStatus::Lost, _)) | None => (false, None),
+            };
+            FrameEvidence {
+                t_s: p.t_s,
+                x_m: p.x_m,
+                y_m: p.y_m,
+                yaw_rad: p.yaw_rad,
+                measured_xy_m: p.measured_xy_m,
+                detected,
+                fit_rms_px: p.fit_rms_px,
+                size_ratio,
+                camera_held,
+                camera_rms_px,
+            }
+        })
+        .collect();
+    let l = &req.robot.limits;
+    let evidence = Evidence {
+        frames: &frames,
+        limits: Limits { max_linear_m_s: l.max_linear_m_s, max_angular_rad_s: l.max_angular_rad_s, max_accel_m_s2: l.max_accel_m_s2 },
+        half_width_m: 0.5 * req.robot.body.width_m,
+        goal: req.expect.goal,
+        obstacles: &req.expect.obstacles,
+    };
+    verify(&evidence, &req.expect.thresholds)
+}
