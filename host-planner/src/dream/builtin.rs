@@ -46,6 +46,7 @@ use crate::refine::ObjectRole;
 use crate::rng::SplitMix64 as SplitMix;
 use crate::scene::{find_objects, GroundObject, SegmentConfig};
 use crate::video::{VideoWriter, WriterOptions};
+use super::faults::{self, DreamFault, FaultPlan};
 
 /// The model name in every [`Dream`] this backend makes.
 pub const MODEL: &str = "builtin-classical (A* path + 2-D compositing; a classical stand-in for Cosmos-Predict 2.5, not a world model)";
@@ -92,11 +93,53 @@ pub struct BuiltinDreamerConfig {
     pub limit_fraction: f64,
     /// Planner settings.
     pub planner: PlannerConfig,
+    /// A failure to make on purpose ([`super::faults`]), for testing the dream check.
+    pub faults: FaultPlan,
 }
 
 impl Default for BuiltinDreamerConfig {
     fn default() -> Self {
-        Self { width: 1280, height: 704, frames: 93, fps: 16.0, drift_px: 0.0, degradation: None, limit_fraction: 0.9, planner: PlannerConfig::default() }
+        Self {
+            width: 1280,
+            height: 704,
+            frames: 93,
+            fps: 16.0,
+            drift_px: 0.0,
+            degradation: None,
+            limit_fraction: 0.9,
+            planner: PlannerConfig::default(),
+            faults: FaultPlan::default(),
+        }
+    }
+}
+
+impl BuiltinDreamerConfig {
+    /// Applies `--dreamer-opt key=value` options: `fault=NAME` ([`DreamFault::name`]) and
+    /// `fault-seeds=S,S,…` (the seeds the fault applies to; default all).
+    pub fn with_options<S: AsRef<str>>(mut self, options: &[S]) -> Result<Self, DreamError> {
+        super::apply_options(options, |k, v| {
+            match k {
+                "fault" => {
+                    let names: Vec<&str> = DreamFault::ALL.iter().map(|f| f.name()).collect();
+                    self.faults.fault = Some(DreamFault::from_name(v).ok_or_else(|| DreamError::Config {
+                        field: "fault".into(),
+                        reason: format!("unknown fault {v:?}; one of {}", names.join(", ")),
+                    })?);
+                }
+                "fault-seeds" => {
+                    let seeds = v
+                        .split(',')
+                        .map(|s| s.trim().parse::<u64>().map_err(|_| DreamError::Config { field: "fault-seeds".into(), reason: format!("{s:?} is not a seed") }))
+                        .collect::<Result<Vec<_>, _>>()?;
+                    self.faults.seeds = Some(seeds);
+                }
+                other => {
+                    return Err(DreamError::Config { field: other.into(), reason: "the builtin dreamer takes fault=NAME and fault-seeds=S,S,…".into() });
+                }
+            }
+            Ok(())
+        })?;
+        Ok(self)
     }
 }
 
@@ -392,6 +435,22 @@ fn add_noise(img: &mut RgbImage, sigma: f64, rng: &mut SplitMix) {
     }
 }
 
+/// The task with its target swapped for the grounded object farthest from it (fault
+/// `wrong-object`).
+fn wrong_target(task: &crate::refine::RefinedTask) -> Option<crate::refine::RefinedTask> {
+    let target = task.target.as_ref()?.ground_m?;
+    let other = task
+        .grounding
+        .iter()
+        .filter(|g| matches!(g.role, ObjectRole::Obstacle | ObjectRole::Other))
+        .filter_map(|g| g.object.ground_m.map(|p| (g, (p[0] - target[0]).hypot(p[1] - target[1]))))
+        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    let mut t = task.clone();
+    t.target = Some(other.0.object.clone());
+    t.avoid.retain(|a| a.label != other.0.object.label);
+    Some(t)
+}
+
 fn write_text(path: &Path, text: &str) -> Result<(), DreamError> {
     std::fs::write(path, text).map_err(|e| DreamError::io(path, e))
 }
@@ -465,8 +524,20 @@ impl Dreamer for BuiltinDreamer {
             })
             .collect();
 
-        let motion = plan_motion(req.task, &objects, &camera, &plan_frame, req.robot, start, start_yaw, &cfg.motion())
+        let fault = cfg.faults.for_seed(req.seed);
+        let wrong;
+        let task = if fault == Some(DreamFault::WrongObject) {
+            wrong = wrong_target(req.task).ok_or_else(|| backend("fault=wrong-object needs another grounded object than the target"))?;
+            &wrong
+        } else {
+            req.task
+        };
+        let mut motion = plan_motion(task, &objects, &camera, &plan_frame, req.robot, start, start_yaw, &cfg.motion())
             .map_err(|e| backend(e.to_string()))?;
+        if let Some(f) = fault {
+            eprintln!("builtin dreamer: fault mode {} (seed {})", f.name(), req.seed);
+            faults::apply_to_motion(f, &mut motion);
+        }
         if !motion.completes_in_video {
             eprintln!(
                 "WARNING: builtin dreamer: the motion takes {:.1} s, longer than the {:.1} s video; the dream ends before the robot stops",
@@ -517,8 +588,9 @@ impl Dreamer for BuiltinDreamer {
                     occ[p as usize] = true;
                 }
             }
-            if let Some(to) = body_box_px(&camera, &plan_frame, req.robot, pose.x, pose.y, pose.yaw) {
-                composite(&mut frame, &sprite, b0, to, &occ);
+            let n = motion.frames.len();
+            if let Some(to) = body_box_px(&camera, &plan_frame, req.robot, pose.x, pose.y, pose.yaw).filter(|_| faults::draws_robot(fault, i, n)) {
+                composite(&mut frame, &sprite, b0, faults::scale_box(to, faults::size_factor(fault, i, n)), &occ);
             }
             if cfg.drift_px > 0.0 {
                 // A slow, smooth wander: two sines plus a little seeded jitter.
@@ -526,6 +598,9 @@ impl Dreamer for BuiltinDreamer {
                 drift_x = cfg.drift_px * (2.0 * PI * 0.6 * t + phase_x).sin() + 0.1 * cfg.drift_px * rng.normal();
                 drift_y = 0.5 * cfg.drift_px * (2.0 * PI * 0.4 * t + phase_y).sin() + 0.05 * cfg.drift_px * rng.normal();
                 frame = shift(&frame, drift_x, drift_y);
+            }
+            if fault == Some(DreamFault::Shake) {
+                frame = faults::wobble(&frame, 5.0, rng.uniform() * 2.0 * PI);
             }
             let _ = writeln!(drift_csv, "{i},{drift_x:.3},{drift_y:.3}");
             if let Some(d) = &cfg.degradation {

@@ -22,6 +22,7 @@
 
 pub mod builtin;
 pub mod cache;
+pub mod faults;
 pub mod cosmos;
 
 use std::path::{Path, PathBuf};
@@ -274,7 +275,7 @@ pub fn backend_by_name(name: &str, options: &[String]) -> Result<Box<dyn Dreamer
     use builtin::{BuiltinDreamer, BuiltinDreamerConfig};
     use cosmos::{CosmosCommandConfig, CosmosCommandDreamer, CosmosHttpConfig, CosmosHttpDreamer};
     match name {
-        "builtin" => Ok(Box::new(BuiltinDreamer::new(BuiltinDreamerConfig::default()))),
+        "builtin" => Ok(Box::new(BuiltinDreamer::new(BuiltinDreamerConfig::default().with_options(options)?))),
         "cosmos" => Ok(Box::new(CosmosCommandDreamer::new(CosmosCommandConfig::default().with_options(options)?)?)),
         "cosmos-http" => Ok(Box::new(CosmosHttpDreamer::new(CosmosHttpConfig::default().with_options(options)?)?)),
         other => Err(BackendError::Unknown { name: other.to_string() }),
