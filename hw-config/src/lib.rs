@@ -7,6 +7,8 @@
 //! * [`camera::CameraConfig`] — `cameras/*.toml`: image size, pinhole intrinsics with
 //!   Brown–Conrady distortion, and the camera's mount (height, pitch, roll);
 //! * [`profiles`] — the profiles shipped with the project.
+//! * [`scenario::Scenario`] — `scenario.toml` of `dreamtonav eval`: the command, the robot's
+//!   true start, the goal and the objects' true footprints;
 //! * [`key`] — pre-shared key files: read with permission, size and strength checks; written 0600.
 //! * [`edit`] — section-aware edits of a file's text that keep the rest as written (derived
 //!   copies: a loopback rig's or a simulated run's robot file).
@@ -32,6 +34,7 @@ pub mod edit;
 pub mod key;
 pub mod profiles;
 pub mod robot;
+pub mod scenario;
 mod validate;
 
 pub use camera::CameraConfig;
