@@ -38,6 +38,7 @@ pub mod camera_motion;
 pub mod cancel;
 pub mod detect;
 pub mod dream;
+pub mod eval;
 pub mod execute;
 pub mod filter;
 pub mod geometry;

@@ -8,12 +8,14 @@
 //! | [`plan`] | `plan` |
 //! | [`extract`] | `extract` |
 //! | [`demo`] | `demo` (and `demo --execute`) |
+//! | [`eval`] | `eval`, `execute` |
 //! | [`link`] | `send`, `watch`, `stop`, `cancel`, `ping` |
 //! | [`args`] | the options several share, and the parsers that check a flag's range |
 //! | [`output`] | progress, outcome and error printing |
 
 mod args;
 mod demo;
+mod eval;
 mod extract;
 mod link;
 mod output;
@@ -36,6 +38,7 @@ Exit codes:
   8    the plan did not reach its goal (demo --execute, send --watch, watch --until-done)
   9    the robot refused (send, stop, cancel, ping; the reason is printed)
   10   no connection to the robot, or no answer in time
+  11   the dream check rejected the video (plan, extract, demo)
   130  cancelled (Ctrl-C)";
 
 /// DreamToNav: language-driven robot navigation from generated video.
@@ -56,6 +59,10 @@ pub enum Command {
     Extract(extract::ExtractArgs),
     /// `plan` on a shipped example with the offline built-in backends; says where the outputs are.
     Demo(demo::DemoArgs),
+    /// The closed-loop table: every scenario planned and executed on a simulated robot.
+    Eval(eval::EvalArgs),
+    /// Run a plan file on a simulated robot (the real runtime over loopback); writes executed.csv.
+    Execute(eval::ExecuteArgs),
     /// Send a plan file (JSON) to a robot and print its acknowledgement or refusal reason.
     Send(link::SendArgs),
     /// Print the robot's live status and progress.
@@ -75,6 +82,8 @@ impl Command {
             Command::Plan(a) => return plan::run(a),
             Command::Extract(a) => return extract::run(a),
             Command::Demo(a) => return demo::run(a),
+            Command::Eval(a) => return eval::run(a),
+            Command::Execute(a) => return eval::execute(a),
             Command::Send(a) => link::send(a),
             Command::Watch(a) => link::watch(a),
             Command::Stop(a) => link::stop(a),

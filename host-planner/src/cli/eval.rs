@@ -1,0 +1,177 @@
+//! `dreamtonav eval` (the closed-loop table on scenario folders) and `dreamtonav execute` (one
+//! plan file on a simulated robot).
+//!
+//! In: scenario folders, or a plan file and a robot file; the backends, detector and extraction
+//! options of `plan`. Out: the output folder of [`host_planner::eval::run_eval`] (eval.json,
+//! table.md, grid.png, a folder per trial) or of [`host_planner::execute::execute_plan`]
+//! (executed.csv, executed_vs_plan.png); exit codes as [`host_planner::pipeline::exit_code`].
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use host_planner::camera_motion::CameraMotionConfig;
+use host_planner::eval::{load_scenarios, run_eval, EvalError, EvalRequest};
+use host_planner::execute::{execute_plan, find_dtn_robot, ExecuteConfig};
+use host_planner::link::plan_file::PlanFile;
+use host_planner::pipeline::exit_code;
+use host_planner::pipeline::from_scene::{BackendChoice, ExtractSettings};
+use host_planner::trajectory::TrajectoryConfig;
+use hw_config::RobotConfig;
+use serde_json::json;
+
+use super::args::{DetectorArgs, ExtractionArgs};
+use super::output::{fail, note, now_ms, signal_cancel_token};
+
+/// `dreamtonav eval`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EvalArgs {
+    /// A scenario folder (scene.png, camera.toml, robot.toml, scenario.toml) or a folder of them.
+    #[arg(long, value_name = "DIR")]
+    pub scenarios: PathBuf,
+    /// Trials per scenario (trial t dreams with seed t).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
+    pub trials_per_scenario: u32,
+    /// Refiner backend (as for `plan`).
+    #[arg(long, default_value = "builtin")]
+    pub refiner: String,
+    /// Refiner setting `key=value` (repeatable).
+    #[arg(long = "refiner-opt", value_name = "KEY=VALUE")]
+    pub refiner_opts: Vec<String>,
+    /// Dreamer backend (as for `plan`).
+    #[arg(long, default_value = "builtin")]
+    pub dreamer: String,
+    /// Dreamer setting `key=value` (repeatable).
+    #[arg(long = "dreamer-opt", value_name = "KEY=VALUE")]
+    pub dreamer_opts: Vec<String>,
+    /// Dream candidates per trial (as `plan --dreams`).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
+    pub dreams: u32,
+    /// Output folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Detector.
+    #[command(flatten)]
+    pub detector: DetectorArgs,
+    /// Extraction.
+    #[command(flatten)]
+    pub extraction: ExtractionArgs,
+}
+
+/// Runs `dreamtonav eval`.
+pub fn run(a: &EvalArgs) -> ExitCode {
+    let json_out = a.extraction.json;
+    let scenarios = match load_scenarios(&a.scenarios) {
+        Ok(s) => s,
+        Err(e) => return fail(json_out, exit_code::BAD_INPUT, &e.to_string()),
+    };
+    let detector = match a.detector.config() {
+        Ok(d) => d,
+        Err(e) => return fail(json_out, exit_code::BAD_INPUT, &e.to_string()),
+    };
+    let bin = match find_dtn_robot() {
+        Ok(b) => b,
+        Err(e) => return fail(json_out, exit_code::EXECUTION_FAILED, &e.to_string()),
+    };
+    let cancel = signal_cancel_token();
+    let e = &a.extraction;
+    let created_unix_ms = now_ms();
+    let mut lines = |t: &str| {
+        if !json_out {
+            note(t);
+        }
+    };
+    let result = run_eval(EvalRequest {
+        scenarios: &scenarios,
+        trials: a.trials_per_scenario,
+        refiner: BackendChoice { name: &a.refiner, options: &a.refiner_opts },
+        dreamer: BackendChoice { name: &a.dreamer, options: &a.dreamer_opts },
+        dreams: a.dreams,
+        detector,
+        settings: ExtractSettings {
+            trajectory: TrajectoryConfig { method: e.method.into(), max_gap_frames: e.max_gap_frames, ..TrajectoryConfig::default() },
+            camera_motion: CameraMotionConfig::default(),
+            annotate_video: !e.no_video,
+            speed_m_s: e.speed_m_s,
+            goal_tolerance_m: e.goal_tolerance_m,
+            plan_id: (created_unix_ms / 1000) as u32,
+            created_unix_ms,
+        },
+        thresholds: host_planner::verify::Thresholds::default(),
+        execute: ExecuteConfig::new(bin),
+        out: &a.out,
+        cancel: &cancel,
+        note: &mut lines,
+    });
+    match result {
+        Ok(report) => {
+            if json_out {
+                println!("{}", json!({ "ok": true, "rows": report.rows, "out": a.out.display().to_string() }));
+            } else {
+                print!("{}", host_planner::eval::table::markdown(&report.rows));
+                println!("eval done: {0}/table.md, {0}/eval.json, {0}/grid.png", a.out.display());
+            }
+            ExitCode::SUCCESS
+        }
+        Err(EvalError::Cancelled) => fail(json_out, exit_code::CANCELLED, "cancelled"),
+        Err(e @ EvalError::Output { .. }) => fail(json_out, exit_code::OUTPUT_FAILED, &e.to_string()),
+        Err(e) => fail(json_out, exit_code::BAD_INPUT, &e.to_string()),
+    }
+}
+
+/// `dreamtonav execute`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ExecuteArgs {
+    /// The plan file (plan.json).
+    #[arg(long, value_name = "PLAN.json")]
+    pub plan: PathBuf,
+    /// The robot file; its [driver] is replaced by the simulator's (Go1 UDP for a quadruped,
+    /// ODrive serial for a differential drive).
+    #[arg(long, value_name = "ROBOT.toml")]
+    pub robot: PathBuf,
+    /// Output folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Print one JSON object with the outcome on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `dreamtonav execute`.
+pub fn execute(a: &ExecuteArgs) -> ExitCode {
+    let file = a.plan.display().to_string();
+    let plan = match PlanFile::load(&a.plan).and_then(|p| p.to_plan(&file)) {
+        Ok(p) => p,
+        Err(e) => return fail(a.json, exit_code::BAD_INPUT, &e.to_string()),
+    };
+    let robot = match RobotConfig::load(&a.robot) {
+        Ok(r) => r,
+        Err(e) => return fail(a.json, exit_code::BAD_INPUT, &e.to_string()),
+    };
+    let bin = match find_dtn_robot() {
+        Ok(b) => b,
+        Err(e) => return fail(a.json, exit_code::EXECUTION_FAILED, &e.to_string()),
+    };
+    let json_out = a.json;
+    let mut progress = |m: &str| {
+        if !json_out {
+            eprintln!("{m}");
+        }
+    };
+    if let Err(e) = std::fs::create_dir_all(&a.out) {
+        return fail(a.json, exit_code::OUTPUT_FAILED, &format!("{}: {e}", a.out.display()));
+    }
+    let report = match execute_plan(&plan, &a.robot, &robot, &a.out, &ExecuteConfig::new(bin), &mut progress) {
+        Ok(r) => r,
+        Err(e) => return fail(a.json, exit_code::EXECUTION_FAILED, &format!("execute: {e}")),
+    };
+    let reached = report.reached();
+    if a.json {
+        println!("{}", json!({ "ok": reached, "execution": report }));
+    } else {
+        println!(
+            "{} on {} after {:.1} s: tracking RMS {:.3} m (max {:.3} m), final error {:.3} m (tolerance {:.3} m); {}/executed.csv",
+            report.end_state, report.simulator, report.duration_s, report.tracking_rms_m, report.tracking_max_m, report.final_error_m, report.goal_tolerance_m, a.out.display()
+        );
+    }
+    if reached { ExitCode::SUCCESS } else { ExitCode::from(exit_code::EXECUTION_FAILED) }
+}
