@@ -491,7 +491,7 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
             g.radius_m,
             "m",
             d <= g.radius_m,
-            format!("path ends {d:.2} m from the goal ({:.2}, {:.2}) (within {:.2} m)", g.x_m, g.y_m, g.radius_m),
+            format!("path ends {d:.2} m from the goal region's centre ({:.2}, {:.2}) (within {:.2} m)", g.x_m, g.y_m, g.radius_m),
         ));
     }
     let from = index_at(f, last.t_s - th.rate_window_s).min(f.len() - 2);
