@@ -92,7 +92,7 @@ fn good_dreams_pass_and_every_fault_is_rejected_by_its_check() {
     let cases = [
         ("stop-short", "ugv-red-blue", "ends_at_goal"),
         ("wrong-object", "ugv-red-blue", "ends_at_goal"),
-        ("through-obstacle", "quadruped-obstacles", "no_collision"),
+        ("through-obstacle", "ugv-cylinder", "no_collision"),
         ("teleport", "ugv-cylinder", "teleport"),
         ("grow", "ugv-cylinder", "apparent_size"),
         ("shake", "ugv-red-blue", "scene_still"),

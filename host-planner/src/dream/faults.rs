@@ -11,7 +11,7 @@
 //! | `wrong-object` | it drives to another object than the target | `ends_at_goal` |
 //! | `through-obstacle` | it drives straight to the goal, through whatever is in the way | `no_collision` |
 //! | `teleport` | it jumps 0.8 m sideways for the middle third of the clip and back | `teleport` |
-//! | `grow` | it grows steadily to 1.7 × its size | `apparent_size` |
+//! | `grow` | it grows steadily to 1.7 × its size by mid-clip, and stays so | `apparent_size` |
 //! | `shake` | the background wobbles non-rigidly (rows shift by a few px, a new phase each frame) | `scene_still` |
 //! | `vanish` | it is not drawn for 35–65 % of the clip | `longest_gap` |
 //!
@@ -136,7 +136,7 @@ pub fn draws_robot(fault: Option<DreamFault>, i: usize, n: usize) -> bool {
 
 /// The robot's drawn size factor in frame `i` of `n`.
 pub fn size_factor(fault: Option<DreamFault>, i: usize, n: usize) -> f64 {
-    if fault == Some(DreamFault::Grow) { 1.0 + 0.7 * i as f64 / (n.max(2) - 1) as f64 } else { 1.0 }
+    if fault == Some(DreamFault::Grow) { 1.0 + 0.7 * (2.0 * i as f64 / (n.max(2) - 1) as f64).min(1.0) } else { 1.0 }
 }
 
 /// Scales an image box `[u0, v0, u1, v1]` by `s` about its bottom centre (the ground contact).
@@ -179,6 +179,7 @@ mod tests {
         assert!((m.frames[10].y - 0.8).abs() < 1e-9 && m.frames[19].y.abs() < 1e-9);
         assert!(draws_robot(Some(DreamFault::Vanish), 0, 100) && !draws_robot(Some(DreamFault::Vanish), 50, 100));
         assert!((size_factor(Some(DreamFault::Grow), 99, 100) - 1.7).abs() < 1e-9);
+        assert!((size_factor(Some(DreamFault::Grow), 25, 101) - 1.35).abs() < 1e-9);
         assert_eq!(scale_box([0.0, 0.0, 10.0, 10.0], 2.0), [-5.0, -10.0, 15.0, 10.0]);
         let plan = FaultPlan { fault: Some(DreamFault::Grow), seeds: Some(vec![0, 1]) };
         assert_eq!((plan.for_seed(1), plan.for_seed(2)), (Some(DreamFault::Grow), None));

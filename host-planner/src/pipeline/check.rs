@@ -53,6 +53,7 @@ pub fn check(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: 
                 yaw_rad: p.yaw_rad,
                 measured_xy_m: p.measured_xy_m,
                 detected,
+                measured: p.flag == crate::trajectory::PointFlag::Measured,
                 fit_rms_px: p.fit_rms_px,
                 size_ratio,
                 camera_held,

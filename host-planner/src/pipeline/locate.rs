@@ -14,7 +14,7 @@ use super::extract::ExtractRequest;
 use super::observe::{Inputs, Observed};
 use super::{to_bbox, PipelineError};
 use crate::detect::track::{track_robot, TrackConfig, TrackState};
-use crate::trajectory::{extract_trajectory, BoxSource, Observation, Trajectory};
+use crate::trajectory::{extract_trajectory, BoxSource, Observation, Trajectory, TrajectoryConfig, TrajectoryError};
 
 /// Detections at or above this score count as "seen" when naming another robot kind.
 const SEEN_MIN_SCORE: f32 = 0.25;
@@ -56,8 +56,17 @@ pub fn locate(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed) -> Res
             },
         })
         .collect();
-    let trajectory = extract_trajectory(&observations, &seen.poses, &inputs.camera, &inputs.body, &req.trajectory)
-        .map_err(|source| PipelineError::Trajectory { video: req.video.to_path_buf(), source })?;
+    // A gap longer than the settings interpolate is bridged all the same and left to the dream
+    // check ([`super::check`]), which rejects a video whose longest gap is over its bound and
+    // names the frames: a dream with a long gap is a bad dream, not a failed run.
+    let trajectory = match extract_trajectory(&observations, &seen.poses, &inputs.camera, &inputs.body, &req.trajectory) {
+        Err(TrajectoryError::LongGap { .. }) => {
+            let bridging = TrajectoryConfig { max_gap_frames: observations.len(), ..req.trajectory };
+            extract_trajectory(&observations, &seen.poses, &inputs.camera, &inputs.body, &bridging)
+        }
+        other => other,
+    }
+    .map_err(|source| PipelineError::Trajectory { video: req.video.to_path_buf(), source })?;
     Ok(Located { observations, trajectory, detected, bridged })
 }
 

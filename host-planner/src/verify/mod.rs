@@ -30,6 +30,9 @@ pub struct FrameEvidence {
     pub measured_xy_m: Option<(f64, f64)>,
     /// Whether the detector found the robot in this frame (not bridged, not missing).
     pub detected: bool,
+    /// Whether this frame's measurement was used by the trajectory (detected, its pose fit
+    /// accepted, not an outlier of the filter).
+    pub measured: bool,
     /// The pose fit's edge RMS, px.
     pub fit_rms_px: Option<f64>,
     /// The detected box's height over the height of the robot's body box projected at the
@@ -333,7 +336,7 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
     ));
     let (mut gap, mut longest, mut longest_end) = (0usize, 0usize, 0usize);
     for (i, x) in f.iter().enumerate() {
-        gap = if x.detected { 0 } else { gap + 1 };
+        gap = if x.measured { 0 } else { gap + 1 };
         if gap > longest {
             longest = gap;
             longest_end = i;
@@ -349,7 +352,21 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
         if longest == 0 {
             "no frame without the robot".to_string()
         } else {
-            format!("longest run without the robot: frames {}..={} ({gap_s:.2} s, at most {:.2} s)", longest_end + 1 - longest, longest_end, th.max_gap_s)
+            {
+                let run = &f[longest_end + 1 - longest..=longest_end];
+                let seen = run.iter().filter(|x| x.detected).count();
+                let why = if seen * 2 > run.len() {
+                    format!(" (detected in {seen} of them, but its box did not fit the robot file's body: its size or shape changed)")
+                } else {
+                    String::new()
+                };
+                format!(
+                    "longest run without a usable measurement of the robot: frames {}..={} ({gap_s:.2} s, at most {:.2} s){why}",
+                    longest_end + 1 - longest,
+                    longest_end,
+                    th.max_gap_s
+                )
+            }
         },
     ));
     let mut fits: Vec<f64> = f.iter().filter_map(|x| x.fit_rms_px).filter(|v| v.is_finite()).collect();
@@ -555,6 +572,7 @@ mod tests {
                     yaw_rad: 0.0,
                     measured_xy_m: Some((x + 0.005 * ((i * 7) % 3) as f64, 0.0)),
                     detected: true,
+                    measured: true,
                     fit_rms_px: Some(2.0),
                     size_ratio: Some(1.0 + 0.02 * ((i % 5) as f64 - 2.0)),
                     camera_held: true,
@@ -604,6 +622,7 @@ mod tests {
         let mut f = good();
         for x in &mut f[30..62] {
             x.detected = false;
+            x.measured = false;
         }
         assert!(failed(&run(&f, None, &[])).contains(&CheckKind::LongestGap));
         // Camera shake: the camera-motion fit loses half the frames.
