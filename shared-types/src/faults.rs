@@ -50,6 +50,9 @@ fault_bits! {
     CONFIG = 12, "configuration";
     /// An external pose was expected but is stale.
     POSE_STALE = 13, "external pose stale";
+    /// The driver cannot trust its odometry: too many controller replies could not be
+    /// attributed to a request, or two odometry sources of the platform disagree.
+    ODOMETRY_UNTRUSTED = 14, "odometry untrusted";
 }
 
 impl Faults {

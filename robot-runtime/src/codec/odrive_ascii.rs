@@ -322,7 +322,18 @@ impl Command {
 
 /// Classifies one reply line (the host's side), verifying a checksum if present.
 pub fn decode_reply(line: &str) -> Result<Reply, DecodeError> {
-    let (body, _) = strip_checksum(line)?;
+    decode_tagged_reply(line).map(|(r, _)| r)
+}
+
+/// [`decode_reply`], and whether the line carried a (valid) checksum. A reply carries one
+/// exactly when its command did, so that bit tells apart the replies to two requests of the
+/// same shape sent one with and one without a checksum (the driver's request tag).
+pub fn decode_tagged_reply(line: &str) -> Result<(Reply, bool), DecodeError> {
+    let (body, had_checksum) = strip_checksum(line)?;
+    decode_body(body).map(|r| (r, had_checksum))
+}
+
+fn decode_body(body: &str) -> Result<Reply, DecodeError> {
     let body = body.trim();
     if body.is_empty() {
         return Err(DecodeError::Empty);
@@ -396,6 +407,16 @@ mod tests {
         assert_eq!(Command::parse("x 0"), Err(DecodeError::UnknownCommand));
         assert_eq!(Command::parse("v 2 1"), Err(DecodeError::BadArgument { index: 0 }));
         assert_eq!(Command::parse("v 0 nan"), Err(DecodeError::BadArgument { index: 1 }));
+    }
+
+    #[test]
+    fn a_reply_tells_whether_its_command_carried_a_checksum() {
+        let mut b = LineBuf::default();
+        encode_reply("1.250000 -0.500000", true, &mut b).unwrap();
+        assert_eq!(decode_tagged_reply(b.as_str()), Ok((Reply::Feedback { pos_turns: 1.25, vel_turns_s: -0.5 }, true)));
+        encode_reply("1.250000 -0.500000", false, &mut b).unwrap();
+        assert_eq!(decode_tagged_reply(b.as_str()), Ok((Reply::Feedback { pos_turns: 1.25, vel_turns_s: -0.5 }, false)));
+        assert!(matches!(decode_tagged_reply("1.25 -0.5*7\n"), Err(DecodeError::BadChecksum { .. })));
     }
 
     #[test]

@@ -39,6 +39,7 @@ use crate::drivers::link::{Pty, SocketCanBus};
 
 pub mod agilex_can;
 mod can_io;
+pub mod fault_link;
 pub mod go1;
 pub mod odrive_axis;
 pub mod odrive_can;
