@@ -489,3 +489,306 @@ fn conformance_odrive_can_over_vcan1_interface_down() {
         sim.run(&mut bus, &MonotonicClock, &ctl, &mut log).unwrap();
     });
 }
+
+// ---------------------------------------------------------------------------------------------
+// Fault injection: the follower, the driver and the simulator in a closed loop over a link that
+// delays, drops, duplicates or reorders what the controller sends (reply lines, frames,
+// packets). A 1.5 m straight plan must end "Reached" within its tolerance by the simulator's
+// truth, with the odometry agreeing with the truth within 1 cm at rest — or, where the driver
+// could not trust its odometry, end in a fault (never "Reached").
+
+use robot_runtime::follower::{Follower, FollowerParams, Se2};
+use robot_runtime::sim::fault_link::{FaultSpec, FaultyCan, FaultyGait, FaultySerial};
+use shared_types::ipc::{PLAN_CAPACITY, PathPoint, PlanBuffer};
+use shared_types::state::FollowState;
+
+/// The faults the evidence names, and a mix of all four.
+const FAULT_PROFILES: [(&str, FaultSpec); 3] = [
+    ("20 % of replies 25 ms late", FaultSpec { delay: 0.2, delay_ns: 25_000_000, seed: 101, ..FaultSpec::NONE }),
+    ("5 % of replies dropped", FaultSpec { drop: 0.05, seed: 202, ..FaultSpec::NONE }),
+    (
+        "mixed: 5 % late, 2 % dropped, 5 % duplicated, 5 % reordered",
+        FaultSpec { delay: 0.05, delay_ns: 25_000_000, drop: 0.02, duplicate: 0.05, reorder: 0.05, seed: 303 },
+    ),
+];
+
+/// Plan length, m, and goal tolerance, m.
+const PLAN_M: f64 = 1.5;
+const TOLERANCE_M: f64 = 0.05;
+
+#[derive(Default)]
+struct LoopShared {
+    cmd: Option<VelocityCommand>,
+    odom: Vec<Odometry>,
+    status: Vec<DriverStatus>,
+}
+
+/// In-memory IPC between the test's follower loop and the driver.
+#[derive(Clone, Default)]
+struct LoopIpc(Arc<Mutex<LoopShared>>);
+
+impl DriverIpc for LoopIpc {
+    fn take_command(&mut self) -> Option<VelocityCommand> {
+        self.0.lock().unwrap().cmd.take()
+    }
+    fn publish_odometry(&mut self, odom: &Odometry) -> Result<(), DriverIpcError> {
+        self.0.lock().unwrap().odom.push(*odom);
+        Ok(())
+    }
+    fn publish_status(&mut self, status: &DriverStatus) -> Result<(), DriverIpcError> {
+        self.0.lock().unwrap().status.push(*status);
+        Ok(())
+    }
+    fn wait(&mut self, timeout_ns: u64) {
+        std::thread::sleep(Duration::from_nanos(timeout_ns));
+    }
+}
+
+struct LoopResult {
+    state: FollowState,
+    faults: Faults,
+    /// Final distance from the goal by the simulator's truth, m.
+    final_error_m: f64,
+    /// Odometry's displacement against the truth's, at rest, m.
+    odom_vs_truth_m: f64,
+    io_errors: u64,
+}
+
+fn straight_plan(start: Se2) -> PlanBuffer {
+    let mut b = PlanBuffer::EMPTY;
+    b.plan_id = 17;
+    b.start = start.to_pose();
+    b.max_speed_m_s = 0.4;
+    b.goal_tolerance_m = TOLERANCE_M as f32;
+    let n = ((PLAN_M / 0.02).round() as usize).min(PLAN_CAPACITY);
+    for i in 1..=n {
+        let d = PLAN_M * i as f64 / n as f64;
+        let p = start.compose(&Se2::new(d, 0.0, 0.0));
+        b.points[i - 1] = PathPoint { x_m: p.x as f32, y_m: p.y as f32, speed_limit_m_s: 0.4 };
+    }
+    b.len = n as u32;
+    b
+}
+
+fn se2_of_truth(t: &robot_runtime::sim::Truth) -> Se2 {
+    Se2::new(t.x_m, t.y_m, t.yaw_rad)
+}
+
+/// Runs the follower at its rate against the driver through `ipc` until the plan ends, then
+/// holds still for a second and measures.
+fn closed_loop(cfg: &RobotConfig, ipc: &LoopIpc, sim: &SimControl) -> LoopResult {
+    let params = FollowerParams::from_config(cfg);
+    let period = Duration::from_nanos(params.period_ns());
+    let mut f = Follower::new(params);
+    let clock = MonotonicClock;
+    let mut seq = 0u64;
+    let mut last_odom: Option<Odometry> = None;
+    let mut last_status: Option<DriverStatus> = None;
+    let mut step = |f: &mut Follower, last_odom: &mut Option<Odometry>, last_status: &mut Option<DriverStatus>| {
+        let (odom, status) = {
+            let mut s = ipc.0.lock().unwrap();
+            (std::mem::take(&mut s.odom), std::mem::take(&mut s.status))
+        };
+        for o in odom {
+            f.on_odometry(o);
+            *last_odom = Some(o);
+        }
+        for st in status {
+            f.on_driver_status(st);
+            *last_status = Some(st);
+        }
+        let now = clock.now_ns();
+        let (cmd, report) = f.step(now);
+        seq += 1;
+        let mut c = cmd.to_ipc();
+        c.seq = seq;
+        c.timestamp_ns = now;
+        ipc.0.lock().unwrap().cmd = Some(c);
+        std::thread::sleep(period);
+        report
+    };
+    // Until the driver is ready with fresh odometry.
+    let t0 = Instant::now();
+    loop {
+        step(&mut f, &mut last_odom, &mut last_status);
+        if last_status.is_some_and(|s| s.state() == DriverState::Ready || s.state() == DriverState::Stopped) && last_odom.is_some() {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "driver never ready: {:?}", last_status.map(|s| (s.state(), s.faults())));
+    }
+    for _ in 0..25 {
+        step(&mut f, &mut last_odom, &mut last_status);
+    }
+    let odom0 = Se2::from_pose(&last_odom.unwrap().pose);
+    let truth0 = se2_of_truth(&sim.truth());
+    let plan = straight_plan(odom0);
+    f.accept(&plan, clock.now_ns()).expect("plan taken on");
+    let t0 = Instant::now();
+    let (state, faults) = loop {
+        let r = step(&mut f, &mut last_odom, &mut last_status);
+        if r.state != FollowState::Following {
+            break (r.state, r.faults);
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "plan still running after 60 s");
+    };
+    for _ in 0..50 {
+        step(&mut f, &mut last_odom, &mut last_status);
+    }
+    let truth1 = se2_of_truth(&sim.truth());
+    let odom1 = Se2::from_pose(&last_odom.unwrap().pose);
+    let t_rel = truth0.inverse().compose(&truth1);
+    let o_rel = odom0.inverse().compose(&odom1);
+    LoopResult {
+        state,
+        faults,
+        final_error_m: (t_rel.x - PLAN_M).hypot(t_rel.y),
+        odom_vs_truth_m: (t_rel.x - o_rel.x).hypot(t_rel.y - o_rel.y),
+        io_errors: last_status.map_or(0, |s| s.io_errors),
+    }
+}
+
+/// One driver: for every fault profile, a fresh simulator and driver over a faulty link
+/// (`start` builds them and returns the sim's control, the driver's shutdown flag and its
+/// thread), one plan, the figures and the checks.
+fn faulted_closed_loops(
+    name: &str,
+    cfg: &RobotConfig,
+    mut start: impl FnMut(FaultSpec, &LoopIpc) -> (Arc<SimControl>, Arc<AtomicBool>, JoinHandle<Result<(), DriverError>>, JoinHandle<()>),
+) {
+    let mut reached_errors = Vec::new();
+    for (what, spec) in FAULT_PROFILES {
+        let ipc = LoopIpc::default();
+        let (sim, shutdown, driver, sim_thread) = start(spec, &ipc);
+        let r = closed_loop(cfg, &ipc, &sim);
+        shutdown.store(true, Ordering::SeqCst);
+        let _ = driver.join().expect("driver thread");
+        sim.stop.store(true, Ordering::SeqCst);
+        sim_thread.join().expect("sim thread");
+        println!(
+            "FAULT-FIGURE [{name}] {what}: {:?} ({}), final error by truth {:.4} m, odometry vs truth at rest {:.4} m, io_errors {}",
+            r.state, r.faults, r.final_error_m, r.odom_vs_truth_m, r.io_errors
+        );
+        assert_eq!(r.state, FollowState::Reached, "[{name}] {what}: the plan did not end Reached");
+        assert!(r.final_error_m <= TOLERANCE_M, "[{name}] {what}: {:.4} m from the goal by truth ({:?})", r.final_error_m, r.state);
+        assert!(r.odom_vs_truth_m <= 0.01, "[{name}] {what}: odometry {:.4} m off the truth at rest", r.odom_vs_truth_m);
+        reached_errors.push(r.final_error_m);
+    }
+    println!("FAULT-FIGURE [{name}] final errors {reached_errors:.4?}");
+}
+
+fn spawn_sim<S: Send + 'static>(s: S, run: impl FnOnce(S) + Send + 'static) -> JoinHandle<()> {
+    std::thread::spawn(move || run(s))
+}
+
+fn clock_arc() -> Arc<dyn Clock> {
+    Arc::new(MonotonicClock)
+}
+
+#[test]
+fn faulted_link_odrive_serial() {
+    let cfg = load(profiles::ROBOT_UGV_ODRIVE_SERIAL, "ugv-odrive-serial.toml");
+    let c2 = cfg.clone();
+    faulted_closed_loops("odrive-serial", &cfg, move |spec, ipc| {
+        let (sim_end, drv_end) = MemSerial::pair();
+        let sim_ctl = SimControl::new();
+        let mut sim = robot_runtime::sim::odrive_serial::OdriveSerialSim::new(&c2, 13, Some(0.5)).unwrap();
+        let ctl = Arc::clone(&sim_ctl);
+        let mut port = FaultySerial::new(sim_end, spec, clock_arc());
+        let sim_thread = spawn_sim((), move |()| {
+            let mut log = TruthLog::create(None, 0.01).unwrap();
+            sim.run(&mut port, &MonotonicClock, &ctl, &mut log).unwrap();
+        });
+        let shutdown = Arc::new(AtomicBool::new(false));
+        let (cfg, mut ipc, sd) = (c2.clone(), ipc.clone(), Arc::clone(&shutdown));
+        let driver = std::thread::spawn(move || {
+            let p = drivers::odrive_serial::OdriveSerialPlatform::new(&cfg, drv_end).unwrap();
+            drivers::platform::run_platform(&cfg, p, &mut ipc, &MonotonicClock, &sd)
+        });
+        (sim_ctl, shutdown, driver, sim_thread)
+    });
+}
+
+fn faulted_can<S: Send + 'static, P: robot_runtime::drivers::platform::Platform + 'static>(
+    name: &str,
+    cfg: RobotConfig,
+    make_sim: impl Fn(&RobotConfig) -> S,
+    run_sim: impl Fn(S, &mut dyn robot_runtime::drivers::link::CanBus, &SimControl) + Send + Sync + Clone + 'static,
+    make_platform: impl Fn(&RobotConfig, robot_runtime::drivers::link::MemCanBus) -> P + Send + Sync + Clone + 'static,
+) {
+    let c2 = cfg.clone();
+    faulted_closed_loops(name, &cfg, move |spec, ipc| {
+        let hub = MemCanHub::new();
+        let (sim_bus, drv_bus) = (hub.endpoint(), hub.endpoint());
+        let sim_ctl = SimControl::new();
+        let sim = make_sim(&c2);
+        let ctl = Arc::clone(&sim_ctl);
+        let mut bus = FaultyCan::new(sim_bus, spec, clock_arc());
+        let run_sim = run_sim.clone();
+        let sim_thread = spawn_sim(sim, move |sim| run_sim(sim, &mut bus, &ctl));
+        let shutdown = Arc::new(AtomicBool::new(false));
+        let (cfg, mut ipc, sd, mk) = (c2.clone(), ipc.clone(), Arc::clone(&shutdown), make_platform.clone());
+        let driver = std::thread::spawn(move || {
+            let p = mk(&cfg, drv_bus);
+            drivers::platform::run_platform(&cfg, p, &mut ipc, &MonotonicClock, &sd)
+        });
+        (sim_ctl, shutdown, driver, sim_thread)
+    });
+}
+
+#[test]
+fn faulted_link_odrive_can() {
+    let cfg = load(profiles::ROBOT_UGV_ODRIVE, "ugv-odrive.toml");
+    faulted_can(
+        "odrive-can",
+        cfg,
+        |cfg| robot_runtime::sim::odrive_can::OdriveCanSim::new(cfg, 21, Some(0.5)).unwrap(),
+        |mut sim, bus, ctl| {
+            let mut log = TruthLog::create(None, 0.01).unwrap();
+            sim.run(bus, &MonotonicClock, ctl, &mut log).unwrap();
+        },
+        |cfg, bus| drivers::odrive_can::OdriveCanPlatform::new(cfg, bus).unwrap(),
+    );
+}
+
+#[test]
+fn faulted_link_agilex() {
+    let cfg = load(profiles::ROBOT_SCOUT_MINI, "scout-mini.toml");
+    faulted_can(
+        "agilex",
+        cfg,
+        |cfg| robot_runtime::sim::agilex_can::AgilexSim::new(cfg, 31).unwrap(),
+        |mut sim, bus, ctl| {
+            let mut log = TruthLog::create(None, 0.01).unwrap();
+            sim.run(bus, &MonotonicClock, ctl, &mut log).unwrap();
+        },
+        |cfg, bus| drivers::agilex_can::AgilexPlatform::new(cfg, bus).unwrap(),
+    );
+}
+
+#[test]
+fn faulted_link_go1() {
+    let cfg = load(profiles::ROBOT_GO1, "go1.toml");
+    let c2 = cfg.clone();
+    faulted_closed_loops("go1", &cfg, move |spec, ipc| {
+        let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let sim_addr = sock.local_addr().unwrap();
+        let DriverProtocol::UnitreeGo1Udp(c) = &c2.driver.protocol else { unreachable!() };
+        let crc = robot_runtime::drivers::go1::state_crc_from_config(c.state_crc);
+        let sim_ctl = SimControl::new();
+        let mut sim = robot_runtime::sim::go1::Go1Sim::new(c2.limits.max_accel_m_s2, 5, crc);
+        let ctl = Arc::clone(&sim_ctl);
+        let sim_thread = spawn_sim((), move |()| {
+            let mut log = TruthLog::create(None, 0.01).unwrap();
+            sim.run(&sock, &MonotonicClock, &ctl, &mut log).unwrap();
+        });
+        let link = robot_runtime::drivers::link::UdpGaitLink::bind("127.0.0.1:0".parse().unwrap(), sim_addr).unwrap();
+        let link = FaultyGait::new(link, spec, clock_arc());
+        let shutdown = Arc::new(AtomicBool::new(false));
+        let (cfg, mut ipc, sd) = (c2.clone(), ipc.clone(), Arc::clone(&shutdown));
+        let driver = std::thread::spawn(move || {
+            let p = drivers::go1::Go1Platform::new(&cfg, link).unwrap();
+            drivers::platform::run_platform(&cfg, p, &mut ipc, &MonotonicClock, &sd)
+        });
+        (sim_ctl, shutdown, driver, sim_thread)
+    });
+}

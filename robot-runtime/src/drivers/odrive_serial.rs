@@ -58,11 +58,14 @@ pub const RETRY_NS: u64 = 500_000_000;
 pub const REOPEN_NS: u64 = 1_000_000_000;
 /// Cycles between property reads.
 pub const STATUS_EVERY: u64 = 3;
-/// A request unanswered for this long is given up and its slot freed (the ODrive answers
-/// within a few ms; USB latency spikes are tens of ms). Three cycles: a reply later than this
-/// lands in a slot that may hold a newer request of the same axis, an older sample of the
-/// same wheel, never another wheel's.
-pub const REPLY_TIMEOUT_NS: u64 = 60_000_000;
+/// A request unanswered for this long is given up and its slot freed, at the second cycle
+/// after it was sent (the ODrive answers within a few ms; a reply 25 ms late is still read in
+/// time). Short, because an axis whose slot is busy is not sampled, and the follower stops on
+/// odometry older than `safety.odometry_timeout_s`. A reply later than this may land in the
+/// slot's next request of the same axis: an older sample of the same wheel (positions are
+/// absolute, so it costs no distance), never another wheel's; that request's own reply is
+/// then discarded.
+pub const REPLY_TIMEOUT_NS: u64 = 35_000_000;
 /// Feedback requests over which failures are counted (1 s at 50 Hz, two axes: 0.5 s).
 pub const FAILURE_WINDOW: usize = 50;
 /// Above this fraction of failed feedback requests in the window the odometry is untrusted.
