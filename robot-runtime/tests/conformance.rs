@@ -647,16 +647,28 @@ fn closed_loop(cfg: &RobotConfig, ipc: &LoopIpc, sim: &SimControl) -> LoopResult
     }
 }
 
-/// One driver: for every fault profile, a fresh simulator and driver over a faulty link
-/// (`start` builds them and returns the sim's control, the driver's shutdown flag and its
-/// thread), one plan, the figures and the checks.
+/// How closely a platform's odometry follows the truth without any fault: wheel odometry
+/// within 1 cm over the plan; the Go1's own estimate drifts (the simulator models leg-odometry
+/// scale and yaw drift: several cm over 1.5 m), so there the faulted runs are held to the
+/// fault-free run's figures instead (within 1 cm of them).
+#[derive(Clone, Copy, PartialEq)]
+enum OdometryModel {
+    Wheel,
+    Drifting,
+}
+
+/// One driver: a fault-free run, then every fault profile, each with a fresh simulator and
+/// driver over a faulty link (`start` builds them and returns the sim's control, the driver's
+/// shutdown flag and its thread), one plan, the figures and the checks.
 fn faulted_closed_loops(
     name: &str,
     cfg: &RobotConfig,
+    model: OdometryModel,
     mut start: impl FnMut(FaultSpec, &LoopIpc) -> (Arc<SimControl>, Arc<AtomicBool>, JoinHandle<Result<(), DriverError>>, JoinHandle<()>),
 ) {
-    let mut reached_errors = Vec::new();
-    for (what, spec) in FAULT_PROFILES {
+    let mut final_errors = Vec::new();
+    let mut baseline: Option<LoopResult> = None;
+    for (what, spec) in std::iter::once(("no faults", FaultSpec::NONE)).chain(FAULT_PROFILES) {
         let ipc = LoopIpc::default();
         let (sim, shutdown, driver, sim_thread) = start(spec, &ipc);
         let r = closed_loop(cfg, &ipc, &sim);
@@ -668,12 +680,34 @@ fn faulted_closed_loops(
             "FAULT-FIGURE [{name}] {what}: {:?} ({}), final error by truth {:.4} m, odometry vs truth at rest {:.4} m, io_errors {}",
             r.state, r.faults, r.final_error_m, r.odom_vs_truth_m, r.io_errors
         );
-        assert_eq!(r.state, FollowState::Reached, "[{name}] {what}: the plan did not end Reached");
-        assert!(r.final_error_m <= TOLERANCE_M, "[{name}] {what}: {:.4} m from the goal by truth ({:?})", r.final_error_m, r.state);
-        assert!(r.odom_vs_truth_m <= 0.01, "[{name}] {what}: odometry {:.4} m off the truth at rest", r.odom_vs_truth_m);
-        reached_errors.push(r.final_error_m);
+        assert_eq!(r.state, FollowState::Reached, "[{name}] {what}: the plan did not end Reached ({})", r.faults);
+        match (model, &baseline) {
+            (OdometryModel::Wheel, _) => {
+                assert!(r.final_error_m <= TOLERANCE_M, "[{name}] {what}: {:.4} m from the goal by truth", r.final_error_m);
+                assert!(r.odom_vs_truth_m <= 0.01, "[{name}] {what}: odometry {:.4} m off the truth at rest", r.odom_vs_truth_m);
+            }
+            (OdometryModel::Drifting, Some(b)) => {
+                assert!(
+                    (r.final_error_m - b.final_error_m).abs() <= 0.01,
+                    "[{name}] {what}: final error by truth {:.4} m, fault-free {:.4} m",
+                    r.final_error_m,
+                    b.final_error_m
+                );
+                assert!(
+                    (r.odom_vs_truth_m - b.odom_vs_truth_m).abs() <= 0.01,
+                    "[{name}] {what}: odometry off the truth by {:.4} m, fault-free {:.4} m",
+                    r.odom_vs_truth_m,
+                    b.odom_vs_truth_m
+                );
+            }
+            (OdometryModel::Drifting, None) => {}
+        }
+        final_errors.push(r.final_error_m);
+        if baseline.is_none() {
+            baseline = Some(r);
+        }
     }
-    println!("FAULT-FIGURE [{name}] final errors {reached_errors:.4?}");
+    println!("FAULT-FIGURE [{name}] final errors by truth {final_errors:.4?}");
 }
 
 fn spawn_sim<S: Send + 'static>(s: S, run: impl FnOnce(S) + Send + 'static) -> JoinHandle<()> {
@@ -688,7 +722,7 @@ fn clock_arc() -> Arc<dyn Clock> {
 fn faulted_link_odrive_serial() {
     let cfg = load(profiles::ROBOT_UGV_ODRIVE_SERIAL, "ugv-odrive-serial.toml");
     let c2 = cfg.clone();
-    faulted_closed_loops("odrive-serial", &cfg, move |spec, ipc| {
+    faulted_closed_loops("odrive-serial", &cfg, OdometryModel::Wheel, move |spec, ipc| {
         let (sim_end, drv_end) = MemSerial::pair();
         let sim_ctl = SimControl::new();
         let mut sim = robot_runtime::sim::odrive_serial::OdriveSerialSim::new(&c2, 13, Some(0.5)).unwrap();
@@ -716,7 +750,7 @@ fn faulted_can<S: Send + 'static, P: robot_runtime::drivers::platform::Platform 
     make_platform: impl Fn(&RobotConfig, robot_runtime::drivers::link::MemCanBus) -> P + Send + Sync + Clone + 'static,
 ) {
     let c2 = cfg.clone();
-    faulted_closed_loops(name, &cfg, move |spec, ipc| {
+    faulted_closed_loops(name, &cfg, OdometryModel::Wheel, move |spec, ipc| {
         let hub = MemCanHub::new();
         let (sim_bus, drv_bus) = (hub.endpoint(), hub.endpoint());
         let sim_ctl = SimControl::new();
@@ -769,7 +803,7 @@ fn faulted_link_agilex() {
 fn faulted_link_go1() {
     let cfg = load(profiles::ROBOT_GO1, "go1.toml");
     let c2 = cfg.clone();
-    faulted_closed_loops("go1", &cfg, move |spec, ipc| {
+    faulted_closed_loops("go1", &cfg, OdometryModel::Drifting, move |spec, ipc| {
         let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         let sim_addr = sock.local_addr().unwrap();
         let DriverProtocol::UnitreeGo1Udp(c) = &c2.driver.protocol else { unreachable!() };
@@ -791,4 +825,63 @@ fn faulted_link_go1() {
         });
         (sim_ctl, shutdown, driver, sim_thread)
     });
+}
+
+/// After a Go1 driver restart the odometry goes on from where it was (the robot keeps its own
+/// odometry frame), so a follower aligned before the restart is not thrown back to the origin.
+#[test]
+fn go1_odometry_is_continuous_across_a_driver_restart() {
+    let mut cfg = load(profiles::ROBOT_GO1, "go1.toml");
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let DriverProtocol::UnitreeGo1Udp(c) = &mut cfg.driver.protocol else { unreachable!() };
+    c.robot_addr = sock.local_addr().unwrap();
+    c.local_addr = "127.0.0.1:0".parse().unwrap();
+    let crc = robot_runtime::drivers::go1::state_crc_from_config(c.state_crc);
+    let sim_ctl = SimControl::new();
+    let mut sim = robot_runtime::sim::go1::Go1Sim::new(cfg.limits.max_accel_m_s2, 5, crc);
+    let ctl = Arc::clone(&sim_ctl);
+    let sim_thread = std::thread::spawn(move || {
+        let mut log = TruthLog::create(None, 0.01).unwrap();
+        sim.run(&sock, &MonotonicClock, &ctl, &mut log).unwrap();
+    });
+    let run = |ipc: &TestIpc| {
+        let shutdown = Arc::new(AtomicBool::new(false));
+        (spawn_driver(cfg.clone(), ipc, &shutdown, |cfg, ipc, sd| drivers::run(cfg, ipc, &MonotonicClock, sd)), shutdown)
+    };
+    // First driver: walk forward, then stop.
+    let ipc = TestIpc::default();
+    let (driver, shutdown) = run(&ipc);
+    ipc.stream(Some((0.3, 0.0, 0.2)));
+    wait_for("walking", Duration::from_secs(10), || p_speed(&sim_ctl) > 0.2);
+    std::thread::sleep(Duration::from_secs(2));
+    ipc.stream(Some((0.0, 0.0, 0.0)));
+    wait_for("at rest", Duration::from_secs(5), || p_speed(&sim_ctl) < 0.01 && sim_ctl.truth().yaw_rate_rad_s.abs() < 0.01);
+    std::thread::sleep(Duration::from_millis(300));
+    let before = ipc.last_odom().unwrap();
+    ipc.stream(None);
+    shutdown.store(true, Ordering::SeqCst);
+    driver.join().unwrap().unwrap();
+    // A new driver process on the same robot.
+    let ipc2 = TestIpc::default();
+    let (driver2, shutdown2) = run(&ipc2);
+    ipc2.stream(Some((0.0, 0.0, 0.0)));
+    wait_for("odometry from the new driver", Duration::from_secs(10), || ipc2.last_odom().is_some());
+    let after = ipc2.last_odom().unwrap();
+    let jump = (f64::from(after.pose.x_m - before.pose.x_m)).hypot(f64::from(after.pose.y_m - before.pose.y_m));
+    let dyaw = f64::from(after.pose.yaw_rad - before.pose.yaw_rad).abs();
+    println!(
+        "[go1 restart] odometry before ({:.3}, {:.3}, {:.3}), after ({:.3}, {:.3}, {:.3}): jump {jump:.4} m, {dyaw:.4} rad",
+        before.pose.x_m, before.pose.y_m, before.pose.yaw_rad, after.pose.x_m, after.pose.y_m, after.pose.yaw_rad
+    );
+    assert!(f64::from(before.pose.x_m) > 0.3, "the robot walked before the restart");
+    assert!(jump < 0.01 && dyaw < 0.01, "odometry jumped by {jump} m / {dyaw} rad across the driver restart");
+    ipc2.stream(None);
+    shutdown2.store(true, Ordering::SeqCst);
+    driver2.join().unwrap().unwrap();
+    sim_ctl.stop.store(true, Ordering::SeqCst);
+    sim_thread.join().unwrap();
+}
+
+fn p_speed(sim: &SimControl) -> f64 {
+    speed(&sim.truth())
 }

@@ -4,8 +4,12 @@
 //! velocity while moving or while a velocity command holds zero; mode 1 (force stand) when
 //! stopped, standing on request, or while the link is being established. Every HighState
 //! (checked with the configured CRC mode, default the SDK's) updates odometry: the robot's own
-//! `position` and IMU yaw, re-expressed in the frame of the first state (the driver's start),
-//! with `velocity` / `yawSpeed` as the twist. Faults: no valid HighState for
+//! `position` and IMU yaw, in the robot's own odometry frame, with `velocity` / `yawSpeed` as
+//! the twist. The robot keeps that frame while the driver restarts, so the odometry stays
+//! continuous across a driver restart (re-expressing it in the frame of the driver's first
+//! state, as this driver once did, made it jump back to the origin at every restart).
+//! Each HighState is a complete, absolute state: a late, duplicated or reordered packet is an
+//! older sample, never integrated, so it cannot accumulate an error. Faults: no valid HighState for
 //! `heartbeat_timeout_s` → UDP silent (recovers when packets return). Shut-down: stand 0.5 s,
 //! stand down 1 s, then damping.
 
@@ -45,7 +49,6 @@ pub struct Go1Platform<L: GaitLink> {
     crc: StateCrc,
     heartbeat_timeout_ns: u64,
     last_state_ns: Option<u64>,
-    origin: Option<(f64, f64, f64)>,
     counters: LinkCounters,
     crc_errors: u64,
     dry_run: bool,
@@ -64,7 +67,6 @@ impl<L: GaitLink> Go1Platform<L> {
             crc: state_crc_from_config(c.state_crc),
             heartbeat_timeout_ns: (cfg.safety.heartbeat_timeout_s * 1e9) as u64,
             last_state_ns: None,
-            origin: None,
             counters: LinkCounters::default(),
             crc_errors: 0,
             dry_run: cfg.driver.dry_run,
@@ -100,11 +102,11 @@ impl<L: GaitLink> Go1Platform<L> {
 
     fn on_state(&mut self, s: &HighState, now_ns: u64) {
         self.last_state_ns = Some(now_ns);
-        let (x, y, yaw) = (f64::from(s.position_m[0]), f64::from(s.position_m[1]), f64::from(s.rpy_rad[2]));
-        let (x0, y0, yaw0) = *self.origin.get_or_insert((x, y, yaw));
-        let (dx, dy) = (x - x0, y - y0);
-        let (c, sn) = (yaw0.cos(), yaw0.sin());
-        let pose = Pose { x_m: c * dx + sn * dy, y_m: -sn * dx + c * dy, yaw_rad: wrap_angle_rad(yaw - yaw0) };
+        let pose = Pose {
+            x_m: f64::from(s.position_m[0]),
+            y_m: f64::from(s.position_m[1]),
+            yaw_rad: wrap_angle_rad(f64::from(s.rpy_rad[2])),
+        };
         let twist = Twist {
             vx_m_s: f64::from(s.velocity_m_s[0]),
             vy_m_s: f64::from(s.velocity_m_s[1]),
