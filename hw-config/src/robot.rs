@@ -41,7 +41,7 @@
 //! interface = "can0"               # odrive-can / agilex-can
 //! left_node_id = 0                 # odrive-can: CAN Simple node ids (0..=63)
 //! right_node_id = 1
-//! # agilex-can: odometry_left_sign = 1, odometry_right_sign = 1, command_rate_hz = 50
+//! # agilex-can: odometry_left_sign = 1, odometry_right_sign = 1, command_rate_hz = 50   (+1, +1: ugv_sdk's convention)
 //! # odrive-serial: device = "/dev/ttyACM0", baud = 115200, left_axis = 0, right_axis = 1, checksum = true
 //! # unitree-go1-udp: local_addr = "0.0.0.0:8090", robot_addr = "192.168.123.161:8082", state_crc = "sdk"
 //!
@@ -249,9 +249,11 @@ pub struct OdriveCan {
 pub struct AgilexCan {
     /// SocketCAN interface.
     pub interface: String,
-    /// Sign applied to the left odometer (+1 or -1).
+    /// Sign applied to the left 0x311 odometer (+1 or -1) so that forward travel of the left
+    /// side counts up. +1 on AgileX bases: ugv_sdk's parser applies no per-side sign. The
+    /// driver checks it against 0x221 while moving.
     pub odometry_left_sign: f64,
-    /// Sign applied to the right odometer (+1 or -1).
+    /// Sign applied to the right 0x311 odometer (+1 or -1); +1 on AgileX bases, as the left.
     pub odometry_right_sign: f64,
     /// 0x111 command rate, Hz (≥ 50).
     pub command_rate_hz: f64,

@@ -118,7 +118,7 @@ fn shipped_profiles_parse_to_the_expected_platforms() {
     assert!(matches!(go1.driver.protocol, DriverProtocol::UnitreeGo1Udp(ref c) if c.state_crc == Go1StateCrc::Sdk && c.robot_addr.port() == 8082));
 
     let scout = RobotConfig::from_toml_str(profiles::ROBOT_SCOUT_MINI, "robots/scout-mini.toml").unwrap();
-    assert!(matches!(scout.driver.protocol, DriverProtocol::AgilexCan(ref c) if c.odometry_right_sign == -1.0));
+    assert!(matches!(scout.driver.protocol, DriverProtocol::AgilexCan(ref c) if c.odometry_right_sign == 1.0));
 
     let serial = RobotConfig::from_toml_str(profiles::ROBOT_UGV_ODRIVE_SERIAL, "robots/ugv-odrive-serial.toml").unwrap();
     assert!(matches!(serial.driver.protocol, DriverProtocol::OdriveSerial(ref c) if c.checksum && c.baud == 115_200));

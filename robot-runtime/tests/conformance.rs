@@ -885,3 +885,49 @@ fn go1_odometry_is_continuous_across_a_driver_restart() {
 fn p_speed(sim: &SimControl) -> f64 {
     speed(&sim.truth())
 }
+
+/// The AgileX driver checks the robot file's odometer signs against the motion state (0x221)
+/// while moving: a wrong sign faults the driver with the field named; a right one (for the
+/// base at hand, even one wired unlike AgileX's convention) does not.
+#[test]
+fn agilex_odometer_signs_are_checked_against_the_motion_state() {
+    fn drive(file_signs: (f64, f64), base_signs: (f64, f64)) -> (Option<&'static str>, Faults, f64) {
+        let mut cfg = load(profiles::ROBOT_SCOUT_MINI, "scout-mini.toml");
+        let DriverProtocol::AgilexCan(c) = &mut cfg.driver.protocol else { unreachable!() };
+        (c.odometry_left_sign, c.odometry_right_sign) = file_signs;
+        let hub = MemCanHub::new();
+        let sim_ctl = SimControl::new();
+        let mut sim = robot_runtime::sim::agilex_can::AgilexSim::new(&cfg, 7).unwrap().with_odometer_signs(base_signs.0, base_signs.1);
+        let (mut sim_bus, drv_bus) = (hub.endpoint(), hub.endpoint());
+        let ctl = Arc::clone(&sim_ctl);
+        let sim_thread = std::thread::spawn(move || {
+            let mut log = TruthLog::create(None, 0.01).unwrap();
+            sim.run(&mut sim_bus, &MonotonicClock, &ctl, &mut log).unwrap();
+        });
+        let mut p = drivers::agilex_can::AgilexPlatform::new(&cfg, drv_bus).unwrap();
+        let mut lp = drivers::platform::DriverLoop::new(&cfg);
+        let mut ipc = TestIpc::default();
+        ipc.stream(Some((0.3, 0.0, 0.0)));
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(4) && p.odometer_fault().is_none() {
+            lp.cycle(&mut p, &mut ipc, MonotonicClock.now_ns());
+            std::thread::sleep(Duration::from_millis(16));
+        }
+        let st = ipc.last_status().unwrap();
+        sim_ctl.stop.store(true, Ordering::SeqCst);
+        sim_thread.join().unwrap();
+        (p.odometer_fault(), st.faults(), sim_ctl.truth().x_m)
+    }
+    let (field, faults, x) = drive((1.0, -1.0), (1.0, 1.0));
+    println!("[agilex sign] file right -1 on a +1 base: {field:?}, {faults}, after {x:.3} m");
+    assert_eq!(field, Some("driver.odometry_right_sign"));
+    assert!(faults.contains(Faults::ODOMETRY_UNTRUSTED) && faults.contains(Faults::CONFIG), "{faults}");
+    let (field, _, _) = drive((-1.0, 1.0), (1.0, 1.0));
+    assert_eq!(field, Some("driver.odometry_left_sign"));
+    let (field, faults, x) = drive((1.0, 1.0), (1.0, 1.0));
+    println!("[agilex sign] the shipped +1/+1 on a +1 base: {field:?}, {faults}, after {x:.3} m");
+    assert_eq!(field, None);
+    assert!(x > 0.5, "moved only {x} m");
+    let (field, _, _) = drive((1.0, -1.0), (1.0, -1.0));
+    assert_eq!(field, None, "a base wired with a reversed right odometer, described so");
+}

@@ -5,8 +5,13 @@
 //! powers up in standby and ignores 0x111 until then). Then one 0x111 per cycle at
 //! `driver.command_rate_hz`, at least 60 Hz (the base wants ≥ 50 Hz and stops by itself after
 //! 500 ms without one; the margin absorbs scheduling jitter).
-//! Odometry: the 0x311 odometers (mm, per-side signs from the robot file) integrated as a diff
-//! drive, velocities from 0x221. Faults: 0x211 older than `heartbeat_timeout_s` (heartbeat
+//! Odometry: the 0x311 odometers (mm, per-side signs from the robot file: +1 on both sides on
+//! AgileX bases, as ugv_sdk's parser reads them) integrated as a diff drive, velocities from
+//! 0x221. **Odometer check:** while moving, each side's odometer travel must agree in sign and
+//! magnitude (ratio within [`ODOMETER_RATIO_MIN`]..=[`ODOMETER_RATIO_MAX`], judged over
+//! [`ODOMETER_CHECK_M`] of expected travel) with the travel 0x221's linear and angular speed
+//! imply; otherwise the driver faults (`CONFIG` + `ODOMETRY_UNTRUSTED`, latched until restart)
+//! with an error naming the field, e.g. `driver.odometry_right_sign`. Faults: 0x211 older than `heartbeat_timeout_s` (heartbeat
 //! lost), vehicle state e-stop / exception, error bits (cleared with 0x441 once a second), bus
 //! down. Shut-down: zero 0x111 for 100 ms, then standby (0x421 = 0).
 
@@ -37,6 +42,57 @@ pub const MIN_COMMAND_RATE_HZ: f64 = 50.0;
 /// 50 Hz averages just below it.
 pub const RATE_MARGIN: f64 = 1.2;
 
+/// Expected travel of one side over which its odometer is judged, m.
+pub const ODOMETER_CHECK_M: f64 = 0.05;
+/// Smallest odometer / motion-state travel ratio accepted.
+pub const ODOMETER_RATIO_MIN: f64 = 0.5;
+/// Largest odometer / motion-state travel ratio accepted.
+pub const ODOMETER_RATIO_MAX: f64 = 2.0;
+
+/// The robot-file fields of the two odometers' signs.
+const SIGN_FIELDS: [&str; 2] = ["driver.odometry_left_sign", "driver.odometry_right_sign"];
+
+/// Compares the 0x311 odometers with the travel 0x221 implies, per side.
+#[derive(Debug, Clone, Default)]
+struct OdometerCheck {
+    last: Option<(f64, f64, u64)>,
+    expected_m: [f64; 2],
+    measured_m: [f64; 2],
+}
+
+impl OdometerCheck {
+    /// One odometer sample (signed metres) with the current motion state; returns the side
+    /// (0 left, 1 right) and the measured / expected travel when a side disagrees.
+    fn sample(&mut self, l: f64, r: f64, t_ns: u64, motion: &Twist, track_m: f64) -> Option<(usize, f64, f64)> {
+        let last = self.last.replace((l, r, t_ns));
+        let (l0, r0, t0) = last?;
+        let (dl, dr) = (l - l0, r - r0);
+        let dt = t_ns.saturating_sub(t0) as f64 * 1e-9;
+        if dl.abs() > 0.5 || dr.abs() > 0.5 || dt <= 0.0 || dt > 0.2 {
+            // A reset, a reconnect or a gap: start the comparison over.
+            *self = Self { last: self.last, ..Self::default() };
+            return None;
+        }
+        let half = 0.5 * track_m * motion.yaw_rate_rad_s;
+        let exp = [(motion.vx_m_s - half) * dt, (motion.vx_m_s + half) * dt];
+        let meas = [dl, dr];
+        for side in 0..2 {
+            self.expected_m[side] += exp[side];
+            self.measured_m[side] += meas[side];
+            if self.expected_m[side].abs() >= ODOMETER_CHECK_M {
+                let (m, e) = (self.measured_m[side], self.expected_m[side]);
+                self.expected_m[side] = 0.0;
+                self.measured_m[side] = 0.0;
+                let ratio = m / e;
+                if !(ODOMETER_RATIO_MIN..=ODOMETER_RATIO_MAX).contains(&ratio) {
+                    return Some((side, m, e));
+                }
+            }
+        }
+        None
+    }
+}
+
 /// The frames the driver decodes (system state, motion state, odometry): its socket's kernel
 /// receive filter, so other traffic on the bus never reaches the driver.
 pub fn receive_filters() -> Vec<CanIdFilter> {
@@ -61,6 +117,9 @@ pub struct AgilexPlatform<B: CanBus> {
     last_clear_ns: Option<u64>,
     dry_run: bool,
     odom_out: Option<OdometrySample>,
+    track_width_m: f64,
+    check: OdometerCheck,
+    odometer_fault: Option<&'static str>,
 }
 
 impl<B: CanBus> AgilexPlatform<B> {
@@ -87,7 +146,15 @@ impl<B: CanBus> AgilexPlatform<B> {
             last_clear_ns: None,
             dry_run: cfg.driver.dry_run,
             odom_out: None,
+            track_width_m: k.track_width_m,
+            check: OdometerCheck::default(),
+            odometer_fault: None,
         })
+    }
+
+    /// The robot-file field whose odometer disagreed with the motion state, once one did.
+    pub fn odometer_fault(&self) -> Option<&'static str> {
+        self.odometer_fault
     }
 
     fn state_fresh(&self, now_ns: u64) -> bool {
@@ -139,6 +206,19 @@ impl<B: CanBus> Platform for AgilexPlatform<B> {
                 Message::Odometry { left_mm, right_mm } => {
                     let l = f64::from(left_mm) * 1e-3 * self.left_sign;
                     let r = f64::from(right_mm) * 1e-3 * self.right_sign;
+                    if let Some((side, measured, expected)) = self.check.sample(l, r, now_ns, &self.motion, self.track_width_m)
+                        && self.odometer_fault.is_none()
+                    {
+                        let field = SIGN_FIELDS[side];
+                        self.odometer_fault = Some(field);
+                        tracing::error!(
+                            field,
+                            measured_m = measured,
+                            expected_m = expected,
+                            "agilex: {field} looks wrong: the 0x311 odometer moved {measured:.3} m where 0x221 (motion state) implies {expected:.3} m; \
+                             check the robot file (AgileX bases count forward travel up on both sides: +1)"
+                        );
+                    }
                     self.odo.update(l, r, now_ns, 0.5);
                     self.odom_out = Some(OdometrySample { t_ns: now_ns, pose: self.odo.pose, twist: self.motion, source: OdometrySource::Platform });
                 }
@@ -195,6 +275,9 @@ impl<B: CanBus> Platform for AgilexPlatform<B> {
         }
         if self.has_error() {
             f = f.with(Faults::CONTROLLER_ERROR);
+        }
+        if self.odometer_fault.is_some() {
+            f = f.with(Faults::CONFIG).with(Faults::ODOMETRY_UNTRUSTED);
         }
         f
     }

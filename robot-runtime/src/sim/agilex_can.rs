@@ -44,11 +44,13 @@ impl AgilexSim {
     /// A simulator for a robot file with `driver.protocol = "agilex-can"`.
     pub fn new(cfg: &RobotConfig, seed: u64) -> Result<Self, LinkError> {
         let bad = |m: &str| LinkError::new("agilex sim", m);
-        let DriverProtocol::AgilexCan(c) = &cfg.driver.protocol else { return Err(bad("robot file is not agilex-can")) };
+        let DriverProtocol::AgilexCan(_) = &cfg.driver.protocol else { return Err(bad("robot file is not agilex-can")) };
         let k = cfg.diff_drive().ok_or_else(|| bad("no kinematics"))?;
         Ok(Self {
             plant: DiffDrivePlant::new(*k, cfg.limits.max_accel_m_s2 * 2.0, seed),
-            signs: (c.odometry_left_sign, c.odometry_right_sign),
+            // The base counts forward travel up on both odometers (ugv_sdk's convention),
+            // whatever the robot file believes: the driver must find a wrong file out.
+            signs: (1.0, 1.0),
             mode: MODE_STANDBY,
             target: (0.0, 0.0),
             last_cmd_s: None,
@@ -56,6 +58,13 @@ impl AgilexSim {
             next_fb_s: 0.0,
             count: 0,
         })
+    }
+
+    /// A base whose odometers count with these signs for forward travel (a base wired unlike
+    /// AgileX's own convention of +1 on both sides, to test the driver's check).
+    pub fn with_odometer_signs(mut self, left: f64, right: f64) -> Self {
+        self.signs = (left, right);
+        self
     }
 
     fn handle(&mut self, f: &CanFrame, t_s: f64) {
