@@ -707,7 +707,13 @@ fn faulted_closed_loops(
             baseline = Some(r);
         }
     }
-    println!("FAULT-FIGURE [{name}] final errors by truth {final_errors:.4?}");
+    let mut sorted = final_errors.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = 0.5 * (sorted[(sorted.len() - 1) / 2] + sorted[sorted.len() / 2]);
+    println!("FAULT-FIGURE [{name}] final errors by truth {final_errors:.4?}, median {median:.4} m");
+    if model == OdometryModel::Wheel {
+        assert!(median <= 0.02, "[{name}] median final error {median:.4} m (goal: <= 0.02 m with a {TOLERANCE_M} m tolerance)");
+    }
 }
 
 fn spawn_sim<S: Send + 'static>(s: S, run: impl FnOnce(S) + Send + 'static) -> JoinHandle<()> {

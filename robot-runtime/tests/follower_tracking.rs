@@ -81,16 +81,26 @@ struct Run {
     final_err: f64,
     state: FollowState,
     steps: usize,
+    /// Smallest forward speed commanded (negative: it reversed).
+    min_vx: f64,
+    /// Sign changes of the commanded yaw rate in the last 0.2 m (oscillation at the goal).
+    end_yaw_flips: usize,
 }
 
 /// Runs follower + plant at 50 Hz with a manual clock until the follower leaves Following.
 fn track(params: FollowerParams, odom_start: Se2, plan_start: Se2, pts: &[(f64, f64)], speed: f32) -> Run {
+    track_tol(params, odom_start, plan_start, pts, speed, 0.01)
+}
+
+fn track_tol(params: FollowerParams, odom_start: Se2, plan_start: Se2, pts: &[(f64, f64)], speed: f32, tol_m: f32) -> Run {
     let mut follower = Follower::new(params);
     let mut plant = KinematicPlant::new(odom_start, &params);
     let dt_ns = (1e9 / RATE_HZ) as u64;
     let mut now = 1_000_000_000u64;
     follower.on_odometry(plant.odometry(now));
-    let buf = plan(plan_start, pts, speed, 0.01);
+    let buf = plan(plan_start, pts, speed, tol_m);
+    let goal = *pts.last().unwrap();
+    let (mut min_vx, mut end_yaw_flips, mut last_w) = (0.0f64, 0usize, 0.0f64);
     follower.accept(&buf, now).unwrap();
     // Ground truth: the plan frame as the test knows it.
     let plan_from_odom = plan_start.compose(&odom_start.inverse());
@@ -105,6 +115,17 @@ fn track(params: FollowerParams, odom_start: Se2, plan_start: Se2, pts: &[(f64, 
         if state != FollowState::Following {
             assert!(!cmd.is_moving(), "a stop follows the end of a plan");
             break;
+        }
+        min_vx = min_vx.min(cmd.vx_m_s);
+        let here = plan_from_odom.compose(&plant.pose);
+        if (here.x - goal.0).hypot(here.y - goal.1) < 0.2 {
+            // Turns of at least 0.02 rad/s (below that it is numerical noise on a straight).
+            if cmd.yaw_rate_rad_s.abs() >= 0.02 {
+                if cmd.yaw_rate_rad_s * last_w < 0.0 {
+                    end_yaw_flips += 1;
+                }
+                last_w = cmd.yaw_rate_rad_s;
+            }
         }
         plant.advance(&cmd.to_ipc(), dt_ns as f64 * 1e-9);
         now += dt_ns;
@@ -124,8 +145,7 @@ fn track(params: FollowerParams, odom_start: Se2, plan_start: Se2, pts: &[(f64, 
         follower.on_odometry(plant.odometry(now));
     }
     let p = plan_from_odom.compose(&plant.pose);
-    let goal = *pts.last().unwrap();
-    Run { rms: (sum2 / n.max(1) as f64).sqrt(), max, final_err: (p.x - goal.0).hypot(p.y - goal.1), state, steps }
+    Run { rms: (sum2 / n.max(1) as f64).sqrt(), max, final_err: (p.x - goal.0).hypot(p.y - goal.1), state, steps, min_vx, end_yaw_flips }
 }
 
 fn check(name: &str, r: &Run) {
@@ -556,4 +576,27 @@ fn plan_is_not_taken_on_while_the_driver_is_not_ready() {
     l.now += 2_000_000_000;
     l.feed();
     assert_eq!(l.f.accept(&plan(PLAN_START, &straight(), 0.5, 0.01), l.now), Err(AcceptError::DriverNotReady(Faults::DRIVER_DEAD)));
+}
+
+/// With the 5 cm tolerance the plans carry, the follower still stops at the goal (not at the
+/// edge of the tolerance), forward only and without turning back and forth at the end.
+#[test]
+fn final_approach_stops_at_the_goal_not_at_the_edge_of_the_tolerance() {
+    let mut finals = Vec::new();
+    for (profile, kind) in [(profiles::ROBOT_UGV_ODRIVE, "diff"), (profiles::ROBOT_SCOUT_MINI, "scout"), (profiles::ROBOT_GO1, "quad")] {
+        for (name, pts) in [("straight", straight()), ("arc", arc()), ("s-curve", s_curve())] {
+            let r = track_tol(params(profile), ODOM_START, PLAN_START, &pts, 0.5, 0.05);
+            println!(
+                "{kind} {name} (tolerance 0.05 m): {:?}, final {:.4} m, min vx {:.3} m/s, yaw-rate flips in the last 0.2 m {}",
+                r.state, r.final_err, r.min_vx, r.end_yaw_flips
+            );
+            assert_eq!(r.state, FollowState::Reached, "{kind} {name}");
+            assert!(r.final_err <= 0.01, "{kind} {name}: final error {:.4} m", r.final_err);
+            assert!(r.min_vx >= 0.0, "{kind} {name}: reversed ({:.3} m/s)", r.min_vx);
+            assert!(r.end_yaw_flips <= 1, "{kind} {name}: {} yaw-rate reversals at the goal", r.end_yaw_flips);
+            finals.push(r.final_err);
+        }
+    }
+    finals.sort_by(f64::total_cmp);
+    println!("final errors (0.05 m tolerance): median {:.4} m, max {:.4} m", finals[finals.len() / 2], finals[finals.len() - 1]);
 }

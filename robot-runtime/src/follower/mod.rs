@@ -31,7 +31,21 @@
 //! `min_approach_speed_m_s`), rotate-to-heading when the carrot is more than
 //! `rotate_to_heading_rad` off the nose, then acceleration limits on `v` and `ω`. Quadruped:
 //! the holonomic variant drives `(vx, vy)` toward the carrot and turns the body to the path's
-//! heading. Goal reached within the plan's tolerance; off-path beyond `abort_off_path_m` aborts.
+//! heading. Off-path beyond `abort_off_path_m` aborts.
+//!
+//! **Final approach.** Near the goal the speed falls (approach regulation) to
+//! `min_approach_speed_m_s`, the robot's slowest controllable speed, and the stop is commanded
+//! when the goal is within the distance the robot still travels after a stop command
+//! (`STOP_LEAD_PERIODS` of latency at the current speed, then `max_decel_m_s2`): the robot
+//! stops *at* the goal, not at the edge of the tolerance. The stop is held until the odometry
+//! reads at rest ([`SETTLE_MIN_S`]..[`SETTLE_MAX_S`]); only then is the goal judged: within
+//! the plan's tolerance → [`FollowState::Reached`]; short of it → creep on at the slowest speed
+//! (at most [`MAX_CREEPS`] times; forward only, so no goal oscillation and no
+//! rotate-and-reposition loop); past or beside it beyond the tolerance → `Aborted` (`OFF_PATH`).
+//! "Reached" is never reported outside the tolerance, nor while the driver is faulted (the
+//! driver watch ends the plan first). The plan carries no final heading (a [`PlanBuffer`] has
+//! the start pose and `(x, y, speed cap)` points), so the quadruped ends with the heading its
+//! holonomic law gives it along the last segment; a final heading would need a protocol change.
 //!
 //! [`Follower`] is pure (no I/O, no clock reads); [`process`] is the 50–100 Hz IPC wrapper and
 //! [`plant`] a kinematic plant for closed-loop tests.
@@ -232,7 +246,24 @@ struct Active {
     plan_from_external: Option<Se2>,
     s: f64,
     rotating: bool,
+    /// Since when the final stop is being held (the robot settling at the goal), ns.
+    settling_since: Option<u64>,
+    /// Creeps toward a goal the robot settled short of.
+    creeps: u32,
 }
+
+/// The final stop is held at least this long before the goal is judged, s.
+pub const SETTLE_MIN_S: f64 = 0.1;
+/// ... and at most this long when the odometry never reads at rest, s.
+pub const SETTLE_MAX_S: f64 = 1.0;
+/// Below these the odometry reads "at rest": m/s, rad/s.
+const REST_SPEED_M_S: f64 = 0.01;
+const REST_YAW_RATE_RAD_S: f64 = 0.05;
+/// Times the robot creeps on toward a goal it settled short of before giving up.
+pub const MAX_CREEPS: u32 = 3;
+/// Command-to-motion latency assumed for the final stop, in follower periods (this step's
+/// command, the driver's next cycle, the platform's velocity lag).
+const STOP_LEAD_PERIODS: f64 = 2.5;
 
 /// The pure follower.
 #[derive(Debug, Clone)]
@@ -367,6 +398,8 @@ impl Follower {
             plan_from_external: ext.map(align),
             s: 0.0,
             rotating: false,
+            settling_since: None,
+            creeps: 0,
         });
         self.last_plan = Some(plan.plan_id());
         self.state = FollowState::Following;
@@ -475,17 +508,63 @@ impl Follower {
 
         let goal = path.goal();
         let dist_goal = (pose.x - goal.0).hypot(pose.y - goal.1);
-        let past = path.past_goal((pose.x, pose.y));
-        let near_end = path.length() - proj.s < active.tolerance_m.max(p.lookahead_min_m);
-        if dist_goal <= active.tolerance_m || (near_end && past > 0.0 && dist_goal <= 2.0 * active.tolerance_m) {
-            report.progress = 1.0;
-            self.enter(FollowState::Reached);
-            self.cmd = self.stop_command();
-            report.state = self.state;
-            self.report = report;
-            return (self.cmd, report);
+        // How far the goal is still ahead along the path's final direction (negative: passed).
+        let (hs, hc) = path.heading_at(path.length()).sin_cos();
+        let ahead = (goal.0 - pose.x) * hc + (goal.1 - pose.y) * hs;
+        let near_end = path.length() - proj.s <= p.approach_distance_m.max(active.tolerance_m);
+
+        // Final approach: the robot slows to `min_approach_speed_m_s` (the regulation below) and
+        // stops *at* the goal: the stop is commanded when the goal is within the distance the
+        // robot still travels after a stop command (latency, then the deceleration limit).
+        // Then it is held until the robot is at rest, and only then is the goal judged: within
+        // the tolerance → Reached; short of it → creep on (at most MAX_CREEPS times, forward
+        // only: no reversing, no rotate-and-reposition loop); past or beside it → Aborted.
+        let v_now = self.cmd.vx_m_s.hypot(self.cmd.vy_m_s);
+        let lead_s = STOP_LEAD_PERIODS / p.rate_hz.max(1.0);
+        let stop_dist = v_now * lead_s + v_now * v_now / (2.0 * p.max_decel_m_s2.max(1e-3));
+        if active.settling_since.is_none() && near_end && ahead <= stop_dist {
+            active.settling_since = Some(now_ns);
         }
-        if proj.distance > p.abort_off_path_m || (near_end && past > 0.0) {
+        if let Some(since) = active.settling_since {
+            let held_s = now_ns.saturating_sub(since) as f64 * 1e-9;
+            let at_rest = odom.is_some_and(|o| {
+                f64::from(o.vx_m_s).hypot(f64::from(o.vy_m_s)) < REST_SPEED_M_S && f64::from(o.yaw_rate_rad_s).abs() < REST_YAW_RATE_RAD_S
+            });
+            if held_s < SETTLE_MIN_S || (!at_rest && held_s < SETTLE_MAX_S) {
+                self.cmd = self.stop_command();
+                report.state = self.state;
+                self.report = report;
+                return (self.cmd, report);
+            }
+            let creep_stop = p.min_approach_speed_m_s * lead_s;
+            if dist_goal <= active.tolerance_m && ahead <= active.tolerance_m.min(2.0 * creep_stop.max(0.005)) {
+                report.progress = 1.0;
+                self.enter(FollowState::Reached);
+                self.cmd = self.stop_command();
+                report.state = self.state;
+                self.report = report;
+                return (self.cmd, report);
+            }
+            if ahead > creep_stop && active.creeps < MAX_CREEPS {
+                active.creeps += 1;
+                active.settling_since = None;
+            } else if dist_goal <= active.tolerance_m {
+                report.progress = 1.0;
+                self.enter(FollowState::Reached);
+                self.cmd = self.stop_command();
+                report.state = self.state;
+                self.report = report;
+                return (self.cmd, report);
+            } else {
+                report.faults = Faults(report.faults.0 | Faults::OFF_PATH.0);
+                self.enter(FollowState::Aborted);
+                self.cmd = self.stop_command();
+                report.state = self.state;
+                self.report = report;
+                return (self.cmd, report);
+            }
+        }
+        if proj.distance > p.abort_off_path_m {
             report.faults = Faults(report.faults.0 | Faults::OFF_PATH.0);
             self.enter(FollowState::Aborted);
             self.cmd = self.stop_command();
