@@ -1,5 +1,6 @@
 //! `dtn-robot`: the DreamToNav robot runtime binary. See `dtn-robot --help` and the crate docs.
 
+use std::io::Write as _;
 use std::path::Path;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -58,13 +59,16 @@ fn load(config: &Path) -> anyhow::Result<RobotConfig> {
 fn check_config(config: &Path) -> anyhow::Result<()> {
     let cfg = load(config)?;
     let key = gateway::load_key(&cfg)?;
-    println!("{}: ok", config.display());
-    println!("  robot     : {} ({})", cfg.name, cfg.kind.as_str());
-    println!("  driver    : {}{}", cfg.driver.protocol.as_str(), if cfg.driver.dry_run { " (dry run)" } else { "" });
-    println!("  limits    : {} m/s, {} rad/s", cfg.limits.max_linear_m_s, cfg.limits.max_angular_rad_s);
-    println!("  follower  : {} Hz", cfg.follower.rate_hz);
-    println!("  network   : {} (max {} clients, status {} Hz)", cfg.network.listen, cfg.network.max_clients, cfg.network.status_rate_hz);
-    println!("  key file  : {} ({} bytes)", cfg.network.key_file.display(), key.as_bytes().len());
+    // Written, not println!'d: a closed stdout (`| head -1`) is an error to handle, not a panic.
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{}: ok", config.display())?;
+    writeln!(out, "  robot     : {} ({})", cfg.name, cfg.kind.as_str())?;
+    writeln!(out, "  driver    : {}{}", cfg.driver.protocol.as_str(), if cfg.driver.dry_run { " (dry run)" } else { "" })?;
+    writeln!(out, "  limits    : {} m/s, {} rad/s", cfg.limits.max_linear_m_s, cfg.limits.max_angular_rad_s)?;
+    writeln!(out, "  follower  : {} Hz", cfg.follower.rate_hz)?;
+    writeln!(out, "  network   : {} (max {} clients, status {} Hz)", cfg.network.listen, cfg.network.max_clients, cfg.network.status_rate_hz)?;
+    writeln!(out, "  key file  : {} ({} bytes)", cfg.network.key_file.display(), key.as_bytes().len())?;
+    out.flush()?;
     Ok(())
 }
 
@@ -81,28 +85,34 @@ fn status(settings: &IpcSettings, watch: bool) -> anyhow::Result<()> {
         o = od.take_latest()?.or(o);
         let now = robot_runtime::clock::monotonic_now_ns();
         let age = |ts: u64| now.saturating_sub(ts) as f64 * 1e-9;
-        println!("ipc root {}:", settings.root);
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "ipc root {}:", settings.root)?;
         match f {
-            Some(f) => println!(
+            Some(f) => writeln!(
+                out,
                 "  follower : {:?}, plan {:?}, progress {:.0} %, tracking error {:.3} m, {} commands, {} overruns, faults {} ({:.1} s ago)",
                 f.state(), f.plan_id().map(|p| p.0), f.progress * 100.0, f.tracking_error_m, f.commands_sent, f.overruns, f.faults(), age(f.timestamp_ns)
-            ),
-            None => println!("  follower : no status (not running?)"),
+            )?,
+            None => writeln!(out, "  follower : no status (not running?)")?,
         }
         match d {
-            Some(d) => println!(
+            Some(d) => writeln!(
+                out,
                 "  driver   : {:?}, {} commands, {} watchdog stops, {} io errors, faults {} ({:.1} s ago)",
                 d.state(), d.commands_received, d.watchdog_stops, d.io_errors, d.faults(), age(d.timestamp_ns)
-            ),
-            None => println!("  driver   : no status (not running?)"),
+            )?,
+            None => writeln!(out, "  driver   : no status (not running?)")?,
         }
         match o {
-            Some(o) => println!(
+            Some(o) => writeln!(
+                out,
                 "  odometry : x {:.3} m, y {:.3} m, yaw {:.3} rad, v {:.2} m/s ({:.1} s ago)",
                 o.pose.x_m, o.pose.y_m, o.pose.yaw_rad, o.vx_m_s, age(o.timestamp_ns)
-            ),
-            None => println!("  odometry : none"),
+            )?,
+            None => writeln!(out, "  odometry : none")?,
         }
+        out.flush()?;
+        drop(out);
         if !watch {
             return Ok(());
         }
@@ -127,7 +137,7 @@ fn up(
         backoff: supervisor::Backoff::default(),
     };
     let summary = supervisor::run(&opts, &stop)?;
-    eprint!("{}", summary.render());
+    robot_runtime::cli::write_stderr(&summary.render());
     Ok(if summary.config_failure.is_some() { robot_runtime::cli::EXIT_CONFIG } else { 0 })
 }
 
@@ -147,7 +157,7 @@ fn main() -> ExitCode {
     if matches!(cli.command, Command::Gateway { .. } | Command::Follower { .. } | Command::Driver { .. })
         && !supervisor::follow_supervisor()
     {
-        eprintln!("dtn-robot: {process}: the supervisor is gone, not starting");
+        robot_runtime::cli::write_stderr(&format!("dtn-robot: {process}: the supervisor is gone, not starting\n"));
         return ExitCode::FAILURE;
     }
     let result: anyhow::Result<i32> = (|| match &cli.command {
@@ -186,10 +196,13 @@ fn main() -> ExitCode {
     })();
     match result {
         Ok(code) => ExitCode::from(u8::try_from(code).unwrap_or(1)),
+        // The reader of our output went away (`dtn-robot check-config ... | head -1`): not a
+        // failure of this program, and nothing is left to tell anyone.
+        Err(e) if robot_runtime::cli::is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             let f = Failure::new(process, config, &e);
             tracing::error!(process, fields = ?f.fields, error = %robot_runtime::cli::chain_messages(&e).join(": "), "failed");
-            eprint!("{}", f.render());
+            robot_runtime::cli::write_stderr(&f.render());
             ExitCode::from(u8::try_from(f.exit_code()).unwrap_or(1))
         }
     }

@@ -112,3 +112,31 @@ fn loopback_go1_file(dir: &std::path::Path, key_file: &str) -> std::path::PathBu
     std::fs::write(&robot, text).unwrap();
     robot
 }
+
+/// `dtn-robot check-config ... | head -1`: stdout closed before the report is written is not a
+/// panic (Rust's `println!` panics on a broken pipe), and not a failure either.
+#[test]
+fn check_config_into_a_closed_pipe_does_not_panic() {
+    let dir = std::env::temp_dir().join(format!("dtn-epipe-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("robot.key"), "00112233445566778899aabbccddeeff").unwrap();
+    let robot = loopback_go1_file(&dir, "robot.key");
+    // A pipe whose reading end is closed before the child writes a byte.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = Command::new(BIN)
+        .args(["check-config", "--config"])
+        .arg(&robot)
+        .stdout(Stdio::from(writer))
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    println!("exit {:?}, stderr: {err}", out.status.code());
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    // And with a healthy stdout it still prints its report.
+    let ok = Command::new(BIN).args(["check-config", "--config"]).arg(&robot).output().unwrap();
+    assert!(String::from_utf8_lossy(&ok.stdout).contains(": ok"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

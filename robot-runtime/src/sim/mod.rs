@@ -218,7 +218,7 @@ pub fn run(cmd: SimCommand) -> anyhow::Result<()> {
             let _ = std::fs::remove_file(&link);
             std::os::unix::fs::symlink(&pty.slave_path, &link)
                 .with_context(|| format!("linking {} to {}", link.display(), pty.slave_path.display()))?;
-            println!("odrive-serial sim on {} (linked at {})", pty.slave_path.display(), link.display());
+            crate::cli::write_stdout(&format!("odrive-serial sim on {} (linked at {})\n", pty.slave_path.display(), link.display()));
             let mut log = TruthLog::create(opts.truth_csv.as_deref(), 0.01)?;
             let mut sim = odrive_serial::OdriveSerialSim::new(&cfg, opts.seed, watchdog(watchdog_s))?;
             stop_after(&ctl, opts.duration_s);
@@ -234,7 +234,7 @@ pub fn run(cmd: SimCommand) -> anyhow::Result<()> {
                 other => anyhow::bail!("--state-crc must be sdk or plain, got {other:?}"),
             };
             let sock = std::net::UdpSocket::bind(listen).with_context(|| format!("binding {listen}"))?;
-            println!("go1 sim listening on {listen}");
+            crate::cli::write_stdout(&format!("go1 sim listening on {listen}\n"));
             let mut log = TruthLog::create(opts.truth_csv.as_deref(), 0.01)?;
             let mut sim = go1::Go1Sim::new(cfg.limits.max_accel_m_s2, opts.seed, crate::drivers::go1::state_crc_from_config(crc));
             stop_after(&ctl, opts.duration_s);
