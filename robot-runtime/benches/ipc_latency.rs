@@ -10,6 +10,12 @@
 //! * `unix datagram` — the same 64-byte command through a plain Unix datagram socket (blocking
 //!   `recv`), the floor the kernel's wake-up path allows.
 //!
+//! * `pair` — the project's path and **raw iceoryx2** publish/subscribe (a bare service of
+//!   the same payload: `send_copy` + `notify`, `timed_wait` + `receive`, none of the
+//!   project's wrappers) between the *same two processes* in the same run, in alternating
+//!   blocks of 1 000 samples, so both see the same machine: the ratio of their p50 and p99 is
+//!   the project's own cost, whatever the VM does to both.
+//!
 //! Prints p50 / p99 / p99.9 / max next to the goal (p99 ≤ 20 µs), the receiver's skipped
 //! samples (superseded or lost), the sender's own time in its send call (part of the latency),
 //! and the load average.
@@ -25,7 +31,8 @@ use std::time::Duration;
 
 use robot_runtime::clock::monotonic_now_ns;
 use robot_runtime::drivers::DriverIpc;
-use robot_runtime::ipc::{IoxDriverIpc, IpcContext, IpcSettings, Topic};
+use iceoryx2::prelude::ServiceName;
+use robot_runtime::ipc::{Ipc, IoxDriverIpc, IpcContext, IpcSettings, Topic};
 use robot_runtime::realtime::{RealtimeMode, RealtimeOptions, apply_to_current_thread};
 use shared_types::ipc::VelocityCommand;
 
@@ -49,6 +56,10 @@ fn child(peer: &str, n: usize, mode: RealtimeMode) {
     let mut skipped = 0u64;
     let mut spun_ns = 0u64;
     let started = monotonic_now_ns();
+    if peer == "pair" {
+        pair_child(n, &opts);
+        return;
+    }
     if peer.starts_with("iox") {
         let s = IpcSettings { root: std::env::var("DTN_BENCH_ROOT").unwrap(), prefix: std::env::var("DTN_BENCH_PREFIX").unwrap() };
         let ctx = IpcContext::open("bench_driver", &s).unwrap();
@@ -93,6 +104,149 @@ fn child(peer: &str, n: usize, mode: RealtimeMode) {
     }
     let cost = spun_ns as f64 / (monotonic_now_ns() - started) as f64 * 100.0;
     println!("DONE {skipped} {cost:.1}");
+}
+
+/// Samples per block of the `pair` peer (the project's path and raw iceoryx2 alternate).
+const PAIR_BLOCK: usize = 1000;
+/// `vx_m_s` of the marker that ends a block.
+const BLOCK_END: f32 = -1.0;
+
+/// The raw iceoryx2 service of the `pair` peer: a bare publish-subscribe service of the same
+/// payload plus an event service for the wake-up, as iceoryx2's own examples build them.
+struct Raw {
+    _pubsub: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, VelocityCommand, ()>,
+    _event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    publisher: Option<iceoryx2::port::publisher::Publisher<Ipc, VelocityCommand, ()>>,
+    notifier: Option<iceoryx2::port::notifier::Notifier<Ipc>>,
+    subscriber: Option<iceoryx2::port::subscriber::Subscriber<Ipc, VelocityCommand, ()>>,
+    listener: Option<iceoryx2::port::listener::Listener<Ipc>>,
+}
+
+impl Raw {
+    fn open(ctx: &IpcContext, sending: bool) -> Self {
+        let name: ServiceName = format!("{}/bench_raw_cmd", ctx.settings().root).as_str().try_into().unwrap();
+        let ev_name: ServiceName = format!("{}/bench_raw_cmd_event", ctx.settings().root).as_str().try_into().unwrap();
+        let pubsub = ctx.node().service_builder(&name).publish_subscribe::<VelocityCommand>().open_or_create().unwrap();
+        let event = ctx.node().service_builder(&ev_name).event().open_or_create().unwrap();
+        let (publisher, notifier, subscriber, listener) = if sending {
+            (Some(pubsub.publisher_builder().create().unwrap()), Some(event.notifier_builder().create().unwrap()), None, None)
+        } else {
+            (None, None, Some(pubsub.subscriber_builder().create().unwrap()), Some(event.listener_builder().create().unwrap()))
+        };
+        Self { _pubsub: pubsub, _event: event, publisher, notifier, subscriber, listener }
+    }
+}
+
+/// The receiving side of `pair`: blocks alternate raw iceoryx2 (even) and the project's
+/// `IoxDriverIpc` (odd); each ends with a marker sample.
+fn pair_child(n: usize, opts: &RealtimeOptions) {
+    let s = IpcSettings { root: std::env::var("DTN_BENCH_ROOT").unwrap(), prefix: std::env::var("DTN_BENCH_PREFIX").unwrap() };
+    let ctx = IpcContext::open("bench_driver", &s).unwrap();
+    let mut ipc = IoxDriverIpc::open(&ctx).unwrap();
+    let raw = Raw::open(&ctx, false);
+    apply_to_current_thread("bench_driver", opts, opts.priority + 1).unwrap();
+    println!("READY");
+    let (mut lat_raw, mut lat_proj) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let blocks = 2 * n.div_ceil(PAIR_BLOCK);
+    let (sub, lis) = (raw.subscriber.as_ref().unwrap(), raw.listener.as_ref().unwrap());
+    for b in 0..blocks {
+        let mut idle = 0;
+        'block: while idle < 5 {
+            if b % 2 == 0 {
+                let _ = lis.timed_wait(|_| {}, Duration::from_secs(1));
+                let mut got = false;
+                while let Ok(Some(sample)) = sub.receive() {
+                    let c = *sample.payload();
+                    drop(sample);
+                    got = true;
+                    if c.vx_m_s == BLOCK_END {
+                        break 'block;
+                    }
+                    lat_raw.push(monotonic_now_ns().saturating_sub(c.timestamp_ns));
+                }
+                idle = if got { 0 } else { idle + 1 };
+            } else {
+                ipc.wait(1_000_000_000);
+                match ipc.take_command() {
+                    Some(c) if c.vx_m_s == BLOCK_END => break 'block,
+                    Some(c) => {
+                        lat_proj.push(monotonic_now_ns().saturating_sub(c.timestamp_ns));
+                        idle = 0;
+                    }
+                    None => idle += 1,
+                }
+            }
+        }
+    }
+    for l in lat_raw {
+        println!("R {l}");
+    }
+    for l in lat_proj {
+        println!("P {l}");
+    }
+    println!("DONE 0 0");
+}
+
+/// The sending side of `pair`: returns sorted (raw, project) latencies from the same two
+/// processes.
+fn run_pair(n: usize, mode: RealtimeMode) -> (Vec<u64>, Vec<u64>) {
+    let s = IpcSettings::unique_for_test("latpair");
+    let mut c = Command::new(std::env::current_exe().unwrap())
+        .env("DTN_BENCH_CHILD", "pair")
+        .env("DTN_BENCH_CHILD_MODE", mode.as_arg())
+        .env("DTN_BENCH_ROOT", &s.root)
+        .env("DTN_BENCH_PREFIX", &s.prefix)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(c.stdout.take().unwrap()).lines();
+    assert_eq!(lines.next().unwrap().unwrap(), "READY");
+    let ctx = IpcContext::open("bench_follower", &s).unwrap();
+    let mut publ = ctx.publisher::<VelocityCommand>(Topic::Cmd).unwrap();
+    let raw = Raw::open(&ctx, true);
+    let (rp, rn) = (raw.publisher.as_ref().unwrap(), raw.notifier.as_ref().unwrap());
+    std::thread::sleep(Duration::from_millis(200));
+    let cmd = VelocityCommand { vx_m_s: 0.1, mode: 1, ..Default::default() };
+    let blocks = 2 * n.div_ceil(PAIR_BLOCK);
+    let mut seq = 0u64;
+    for b in 0..blocks {
+        let mut next = monotonic_now_ns();
+        for i in 0..=PAIR_BLOCK {
+            next += 1_000_000;
+            robot_runtime::ipc::sleep_until_ns(next);
+            let mut v = cmd;
+            if i == PAIR_BLOCK {
+                v.vx_m_s = BLOCK_END;
+            }
+            let t0 = monotonic_now_ns();
+            if b % 2 == 0 {
+                seq += 1;
+                v.seq = seq;
+                v.timestamp_ns = t0;
+                rp.send_copy(v).unwrap();
+                let _ = rn.notify();
+            } else {
+                publ.publish(v, t0).unwrap();
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let (mut raw_lat, mut proj_lat) = (Vec::new(), Vec::new());
+    for l in lines {
+        let l = l.unwrap();
+        if l.starts_with("DONE") {
+            break;
+        }
+        if let Some(v) = l.strip_prefix("R ") {
+            raw_lat.push(v.parse().unwrap());
+        } else if let Some(v) = l.strip_prefix("P ") {
+            proj_lat.push(v.parse().unwrap());
+        }
+    }
+    let _ = c.wait();
+    raw_lat.sort_unstable();
+    proj_lat.sort_unstable();
+    (raw_lat, proj_lat)
 }
 
 fn pct(v: &[u64], p: f64) -> f64 {
@@ -212,6 +366,29 @@ fn main() {
                 if peer == "iox-spin" { format!("  spin cost {cost} % of a core") } else { String::new() }
             );
         }
+        // The project's path against raw iceoryx2, between the same two processes.
+        let (raw, proj) = run_pair(n, mode);
+        for (label, lat) in [("pair: raw iceoryx2 pub/sub + event", &raw), ("pair: dtn/cmd (driver wait+take)", &proj)] {
+            println!(
+                "  {:<7} {:<34} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>6} {:>15}",
+                mode.as_arg(),
+                label,
+                pct(lat, 0.5),
+                pct(lat, 0.99),
+                pct(lat, 0.999),
+                pct(lat, 1.0),
+                n.saturating_sub(lat.len()),
+                "-"
+            );
+        }
+        println!(
+            "  {:<7} dtn/cmd / raw iceoryx2, same two processes: p50 {:.2}x, p99 {:.2}x (absolute p99 {:.1} us against {:.1} us)",
+            mode.as_arg(),
+            pct(&proj, 0.5) / pct(&raw, 0.5),
+            pct(&proj, 0.99) / pct(&raw, 0.99),
+            pct(&proj, 0.99),
+            pct(&raw, 0.99)
+        );
     }
     println!("  load average after: {}", loadavg());
 }
