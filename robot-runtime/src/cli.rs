@@ -273,6 +273,26 @@ impl Failure {
     }
 }
 
+/// Whether `e` is (or was caused by) a write to a closed pipe: the reader of the output went
+/// away (`dtn-robot check-config ... | head -1`). Not a failure of this program.
+pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe))
+}
+
+/// Writes `text` to stdout and flushes; a closed or broken stdout is ignored (`print!` would
+/// panic on it).
+pub fn write_stdout(text: &str) {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    let _ = out.write_all(text.as_bytes()).and_then(|()| out.flush());
+}
+
+/// Writes `text` to stderr; a closed or broken stderr is ignored (`eprint!` would panic on it).
+pub fn write_stderr(text: &str) {
+    use std::io::Write as _;
+    let _ = std::io::stderr().lock().write_all(text.as_bytes());
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -307,22 +327,3 @@ mod tests {
     }
 }
 
-/// Whether `e` is (or was caused by) a write to a closed pipe: the reader of the output went
-/// away (`dtn-robot check-config ... | head -1`). Not a failure of this program.
-pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
-    e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe))
-}
-
-/// Writes `text` to stdout and flushes; a closed or broken stdout is ignored (`print!` would
-/// panic on it).
-pub fn write_stdout(text: &str) {
-    use std::io::Write as _;
-    let mut out = std::io::stdout().lock();
-    let _ = out.write_all(text.as_bytes()).and_then(|()| out.flush());
-}
-
-/// Writes `text` to stderr; a closed or broken stderr is ignored (`eprint!` would panic on it).
-pub fn write_stderr(text: &str) {
-    use std::io::Write as _;
-    let _ = std::io::stderr().lock().write_all(text.as_bytes());
-}

@@ -670,7 +670,7 @@ mod tests {
             // Answer one request in three.
             for (axis, ck) in reqs {
                 n += 1;
-                if n % 3 == 0 {
+                if n.is_multiple_of(3) {
                     s.reply(&format!("{:.6} 0.000000", if axis == 0 { pos } else { -pos }), ck);
                 }
             }
