@@ -897,7 +897,9 @@ fn p_speed(sim: &SimControl) -> f64 {
 /// base at hand, even one wired unlike AgileX's convention) does not.
 #[test]
 fn agilex_odometer_signs_are_checked_against_the_motion_state() {
-    fn drive(file_signs: (f64, f64), base_signs: (f64, f64)) -> (Option<&'static str>, Faults, f64) {
+    // `bursty`: the driver reads the bus at uneven intervals (5 ms, then 55 ms), so frames
+    // arrive in bursts as on a loaded computer or in the HIL suite's emulated VM.
+    fn drive(file_signs: (f64, f64), base_signs: (f64, f64), bursty: bool) -> (Option<&'static str>, Faults, f64) {
         let mut cfg = load(profiles::ROBOT_SCOUT_MINI, "scout-mini.toml");
         let DriverProtocol::AgilexCan(c) = &mut cfg.driver.protocol else { unreachable!() };
         (c.odometry_left_sign, c.odometry_right_sign) = file_signs;
@@ -915,25 +917,30 @@ fn agilex_odometer_signs_are_checked_against_the_motion_state() {
         let mut ipc = TestIpc::default();
         ipc.stream(Some((0.3, 0.0, 0.0)));
         let t0 = Instant::now();
+        let mut k = 0u32;
         while t0.elapsed() < Duration::from_secs(4) && p.odometer_fault().is_none() {
             lp.cycle(&mut p, &mut ipc, MonotonicClock.now_ns());
-            std::thread::sleep(Duration::from_millis(16));
+            k += 1;
+            let ms = if !bursty { 16 } else if k % 2 == 0 { 5 } else { 55 };
+            std::thread::sleep(Duration::from_millis(ms));
         }
         let st = ipc.last_status().unwrap();
         sim_ctl.stop.store(true, Ordering::SeqCst);
         sim_thread.join().unwrap();
         (p.odometer_fault(), st.faults(), sim_ctl.truth().x_m)
     }
-    let (field, faults, x) = drive((1.0, -1.0), (1.0, 1.0));
+    let (field, faults, x) = drive((1.0, -1.0), (1.0, 1.0), false);
     println!("[agilex sign] file right -1 on a +1 base: {field:?}, {faults}, after {x:.3} m");
     assert_eq!(field, Some("driver.odometry_right_sign"));
     assert!(faults.contains(Faults::ODOMETRY_UNTRUSTED) && faults.contains(Faults::CONFIG), "{faults}");
-    let (field, _, _) = drive((-1.0, 1.0), (1.0, 1.0));
+    let (field, _, _) = drive((-1.0, 1.0), (1.0, 1.0), true);
     assert_eq!(field, Some("driver.odometry_left_sign"));
-    let (field, faults, x) = drive((1.0, 1.0), (1.0, 1.0));
-    println!("[agilex sign] the shipped +1/+1 on a +1 base: {field:?}, {faults}, after {x:.3} m");
-    assert_eq!(field, None);
-    assert!(x > 0.5, "moved only {x} m");
-    let (field, _, _) = drive((1.0, -1.0), (1.0, -1.0));
+    for bursty in [false, true] {
+        let (field, faults, x) = drive((1.0, 1.0), (1.0, 1.0), bursty);
+        println!("[agilex sign] the shipped +1/+1 on a +1 base (bursty reads: {bursty}): {field:?}, {faults}, after {x:.3} m");
+        assert_eq!(field, None);
+        assert!(x > 0.5, "moved only {x} m");
+    }
+    let (field, _, _) = drive((1.0, -1.0), (1.0, -1.0), true);
     assert_eq!(field, None, "a base wired with a reversed right odometer, described so");
 }

@@ -42,8 +42,9 @@ pub const MIN_COMMAND_RATE_HZ: f64 = 50.0;
 /// 50 Hz averages just below it.
 pub const RATE_MARGIN: f64 = 1.2;
 
-/// Expected travel of one side over which its odometer is judged, m.
-pub const ODOMETER_CHECK_M: f64 = 0.05;
+/// Expected travel of one side over which its odometer is judged, m (long enough that frames
+/// arriving in bursts, as on a loaded computer, average out).
+pub const ODOMETER_CHECK_M: f64 = 0.2;
 /// Smallest odometer / motion-state travel ratio accepted.
 pub const ODOMETER_RATIO_MIN: f64 = 0.5;
 /// Largest odometer / motion-state travel ratio accepted.
@@ -52,33 +53,53 @@ pub const ODOMETER_RATIO_MAX: f64 = 2.0;
 /// The robot-file fields of the two odometers' signs.
 const SIGN_FIELDS: [&str; 2] = ["driver.odometry_left_sign", "driver.odometry_right_sign"];
 
-/// Compares the 0x311 odometers with the travel 0x221 implies, per side.
+/// Compares, per side, the 0x311 odometers' travel with the travel 0x221's speeds imply.
+///
+/// The expected travel integrates the latest motion state over the driver's own clock (poll
+/// to poll); the measured one adds up odometer differences frame by frame. Neither depends on
+/// when a frame happened to be read, so frames read in bursts do not skew the ratio.
 #[derive(Debug, Clone, Default)]
 struct OdometerCheck {
-    last: Option<(f64, f64, u64)>,
+    last_odometer: Option<(f64, f64)>,
+    last_poll_ns: Option<u64>,
     expected_m: [f64; 2],
     measured_m: [f64; 2],
 }
 
 impl OdometerCheck {
-    /// One odometer sample (signed metres) with the current motion state; returns the side
-    /// (0 left, 1 right) and the measured / expected travel when a side disagrees.
-    fn sample(&mut self, l: f64, r: f64, t_ns: u64, motion: &Twist, track_m: f64) -> Option<(usize, f64, f64)> {
-        let last = self.last.replace((l, r, t_ns));
-        let (l0, r0, t0) = last?;
-        let (dl, dr) = (l - l0, r - r0);
-        let dt = t_ns.saturating_sub(t0) as f64 * 1e-9;
-        if dl.abs() > 0.5 || dr.abs() > 0.5 || dt <= 0.0 || dt > 0.2 {
-            // A reset, a reconnect or a gap: start the comparison over.
-            *self = Self { last: self.last, ..Self::default() };
-            return None;
+    fn restart(&mut self) {
+        self.expected_m = [0.0; 2];
+        self.measured_m = [0.0; 2];
+    }
+
+    /// Time passes with `motion` (at every poll).
+    fn advance(&mut self, now_ns: u64, motion: &Twist, track_m: f64) {
+        let Some(t0) = self.last_poll_ns.replace(now_ns) else { return };
+        let dt = now_ns.saturating_sub(t0) as f64 * 1e-9;
+        if dt > 0.2 {
+            // A silent spell: start the comparison over.
+            self.restart();
+            return;
         }
         let half = 0.5 * track_m * motion.yaw_rate_rad_s;
-        let exp = [(motion.vx_m_s - half) * dt, (motion.vx_m_s + half) * dt];
-        let meas = [dl, dr];
+        self.expected_m[0] += (motion.vx_m_s - half) * dt;
+        self.expected_m[1] += (motion.vx_m_s + half) * dt;
+    }
+
+    /// One odometer frame (signed metres); returns the side (0 left, 1 right) and the measured
+    /// and expected travel when a side disagrees.
+    fn odometer(&mut self, l: f64, r: f64) -> Option<(usize, f64, f64)> {
+        let (l0, r0) = self.last_odometer.replace((l, r))?;
+        let meas = [l - l0, r - r0];
+        if meas.iter().any(|d| d.abs() > 0.5) {
+            // A reset or a reconnect: start the comparison over.
+            self.restart();
+            return None;
+        }
+        for (side, d) in meas.into_iter().enumerate() {
+            self.measured_m[side] += d;
+        }
         for side in 0..2 {
-            self.expected_m[side] += exp[side];
-            self.measured_m[side] += meas[side];
             if self.expected_m[side].abs() >= ODOMETER_CHECK_M {
                 let (m, e) = (self.measured_m[side], self.expected_m[side]);
                 self.expected_m[side] = 0.0;
@@ -184,7 +205,9 @@ impl<B: CanBus> Platform for AgilexPlatform<B> {
         if self.port.poll(now_ns, |f| frames.push(*f)) {
             self.last_attempt_ns = None;
             self.odo.rereference();
+            self.check = OdometerCheck::default();
         }
+        self.check.advance(now_ns, &self.motion, self.track_width_m);
         for f in frames {
             let Ok(m) = Message::try_from(&f) else { continue };
             self.port.counters.received += 1;
@@ -206,7 +229,7 @@ impl<B: CanBus> Platform for AgilexPlatform<B> {
                 Message::Odometry { left_mm, right_mm } => {
                     let l = f64::from(left_mm) * 1e-3 * self.left_sign;
                     let r = f64::from(right_mm) * 1e-3 * self.right_sign;
-                    if let Some((side, measured, expected)) = self.check.sample(l, r, now_ns, &self.motion, self.track_width_m)
+                    if let Some((side, measured, expected)) = self.check.odometer(l, r)
                         && self.odometer_fault.is_none()
                     {
                         let field = SIGN_FIELDS[side];
