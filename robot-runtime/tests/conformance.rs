@@ -921,7 +921,7 @@ fn agilex_odometer_signs_are_checked_against_the_motion_state() {
         while t0.elapsed() < Duration::from_secs(4) && p.odometer_fault().is_none() {
             lp.cycle(&mut p, &mut ipc, MonotonicClock.now_ns());
             k += 1;
-            let ms = if !bursty { 16 } else if k % 2 == 0 { 5 } else { 55 };
+            let ms = if !bursty { 16 } else if k.is_multiple_of(2) { 5 } else { 55 };
             std::thread::sleep(Duration::from_millis(ms));
         }
         let st = ipc.last_status().unwrap();
