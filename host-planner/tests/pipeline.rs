@@ -121,6 +121,7 @@ fn run(dir: &Path, camera_file: &Path, robot_file: &Path, boxes: &Path, out: &Pa
         plan_id: 7,
         created_unix_ms: 1_765_000_000_000,
         dreamed: None,
+        expect: Default::default(),
         cancel: &cancel,
         progress: &mut progress,
     })

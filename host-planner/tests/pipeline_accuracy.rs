@@ -65,6 +65,7 @@ fn run(case: &Path, detections: DetectionSource) -> ExtractOutcome {
         plan_id: 1,
         created_unix_ms: 0,
         dreamed: None,
+        expect: Default::default(),
         cancel: &cancel,
         progress: &mut progress,
     })
