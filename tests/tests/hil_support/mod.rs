@@ -401,10 +401,17 @@ impl Rig {
                 let _ = up.wait();
             }
         }
+        // Let the old processes' IPC resources go before the new ones open them (an immediate
+        // restart can meet services still being torn down; the supervisor retries, but slowly
+        // in the emulated VM).
+        std::thread::sleep(Duration::from_secs(2));
         let bins = bins().unwrap();
         let log = self.dir.join("up-restarted.log");
         self.up = Some(spawn_up(&bins.robot, &self.ipc_root, &self.ipc_prefix, &self.dir.join("robot.toml"), &log));
-        self.wait_idle(Duration::from_secs(120));
+        wait_until("the restarted gateway to accept a connection", Duration::from_secs(300), || {
+            RobotLink::connect(&self.addr(), self.key.clone(), SenderId(1), Duration::from_secs(5)).ok()
+        });
+        self.wait_idle(Duration::from_secs(240));
     }
 
     pub fn addr(&self) -> String {
