@@ -13,7 +13,7 @@ use shared_types::planner_to_robot::PlannerMessage;
 use shared_types::robot_to_planner::{Ack, AckResult, RefusalReason, RobotMessage};
 use shared_types::wire::{AuthKey, HEADER_LEN, ReplayGuard, SenderId, SequenceCounter, frame_len_from_header};
 
-const KEY: [u8; 32] = [7; 32];
+const KEY: [u8; 32] = *b"dtn-bad-input-test-key-01234567!";
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_dreamtonav"))
@@ -37,7 +37,7 @@ fn files(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
     let camera = dir.join("camera.toml");
     std::fs::write(&camera, hw_config::profiles::CAMERA_ELEVATED_1280X704).unwrap();
     let key = dir.join("robot.key");
-    std::fs::write(&key, hex(&KEY)).unwrap();
+    hw_config::key::write_key_file(&key, &hex(&KEY)).unwrap();
     (robot, camera, key)
 }
 
@@ -159,7 +159,7 @@ fn link_commands_have_documented_codes() {
     // The help lists every code.
     let o = bin().arg("--help").output().unwrap();
     let help = String::from_utf8_lossy(&o.stdout);
-    for code in ["0 ", "2 ", "3 ", "4 ", "5 ", "6 ", "7 ", "8 ", "9 ", "10 ", "130 "] {
+    for code in ["0 ", "2 ", "3 ", "4 ", "5 ", "6 ", "7 ", "8 ", "9 ", "10 ", "11 ", "130 "] {
         assert!(help.contains(&format!("\n  {code}")), "--help lacks exit code {code}: {help}");
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -94,7 +94,12 @@ impl From<LinkError> for Failure {
             LinkError::Refused(_) => exit_code::ROBOT_REFUSED,
             LinkError::Connect { .. } | LinkError::Io(_) | LinkError::Closed | LinkError::Timeout(_) | LinkError::Frame(_) => exit_code::LINK_FAILED,
         };
-        Self { code, message: e.to_string() }
+        let message = match &e {
+            // As print_ack shows a refusal: the reason in words and its name.
+            LinkError::Refused(r) => format!("REFUSED: {r}\n  reason: {r:?}"),
+            _ => e.to_string(),
+        };
+        Self { code, message }
     }
 }
 

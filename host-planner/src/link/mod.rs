@@ -32,7 +32,7 @@ use shared_types::planner_to_robot::{Cancel, Ping, Plan, PlannerMessage, Stop};
 use shared_types::names::PlanId;
 use shared_types::robot_to_planner::{Ack, AckResult, Pong, RefusalReason, RobotMessage, Status};
 use shared_types::wire::{
-    AuthKey, FrameError, HEADER_LEN, MAX_FRAME_LEN, ReplayGuard, SenderId, SequenceCounter, frame_len_from_header,
+    AuthKey, FrameError, HEADER_LEN, MAX_FRAME_LEN, MAX_SEQUENCE, ReplayGuard, SenderId, SequenceCounter, frame_len_from_header,
 };
 
 /// Why a link operation failed.
@@ -209,7 +209,8 @@ impl RobotLink {
     /// replay; whether it moved.
     fn resync(&mut self, ack: &Ack) -> bool {
         match ack.result {
-            AckResult::Refused(RefusalReason::Replay { last, got }) if got == ack.acked_seq && last >= got => {
+            // Above MAX_SEQUENCE the robot would refuse us anyway (SequenceAhead): no resend.
+            AckResult::Refused(RefusalReason::Replay { last, got }) if got == ack.acked_seq && last >= got && last < MAX_SEQUENCE => {
                 self.seq.resync_above(last)
             }
             _ => false,
