@@ -34,7 +34,8 @@ pub struct ExtractArgs {
     #[arg(long, value_name = "CSV")]
     pub ground_truth: Option<PathBuf>,
     /// Where the robot's path must end, plan frame: `X,Y` or `X,Y,RADIUS` in metres (radius
-    /// 0.3 m unless given); the dream check rejects a video whose path ends farther away.
+    /// 0.3 m unless given); the dream check rejects a video whose path ends farther away, or
+    /// whose robot is still moving at the end.
     #[arg(long, value_name = "X,Y[,RADIUS]", value_parser = parse_goal)]
     pub expect_goal: Option<host_planner::verify::GoalRegion>,
     /// Detector.
@@ -107,7 +108,7 @@ pub fn run(a: &ExtractArgs) -> ExitCode {
         plan_id: (created_unix_ms / 1000) as u32,
         created_unix_ms,
         dreamed: None,
-        expect: host_planner::verify::Expectation { goal: a.expect_goal, ..Default::default() },
+        expect: host_planner::verify::Expectation { goal: a.expect_goal, require_rest: a.expect_goal.is_some(), ..Default::default() },
         cancel: &cancel,
         progress: &mut |stage, done, total| progress.stage(stage, done, total),
     });

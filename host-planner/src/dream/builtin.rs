@@ -534,6 +534,18 @@ impl Dreamer for BuiltinDreamer {
         };
         let mut motion = plan_motion(task, &objects, &camera, &plan_frame, req.robot, start, start_yaw, &cfg.motion())
             .map_err(|e| backend(e.to_string()))?;
+        if !motion.completes_in_video && task.speed_m_s.is_some() {
+            // A world model is asked to show the whole action in its clip: a slow cruise that does
+            // not fit is dreamt at the robot's own pace (the plan's speed profile still takes the
+            // task's speed).
+            let mut brisk = task.clone();
+            brisk.speed_m_s = None;
+            if let Ok(m) = plan_motion(&brisk, &objects, &camera, &plan_frame, req.robot, start, start_yaw, &cfg.motion()) {
+                if m.completes_in_video {
+                    motion = m;
+                }
+            }
+        }
         if let Some(f) = fault {
             eprintln!("builtin dreamer: fault mode {} (seed {})", f.name(), req.seed);
             faults::apply_to_motion(f, &mut motion);

@@ -68,6 +68,7 @@ pub fn check(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: 
         half_width_m: 0.5 * req.robot.body.width_m,
         goal: req.expect.goal,
         obstacles: &req.expect.obstacles,
+        require_rest: req.expect.require_rest,
     };
     verify(&evidence, &req.expect.thresholds)
 }

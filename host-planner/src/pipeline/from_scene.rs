@@ -304,7 +304,7 @@ fn candidate(req: &mut PlanRequest<'_>, dreamer: &dyn Dreamer, task: &crate::ref
     // The task's objects are grounded in the captured photo's plan frame: the first camera's.
     let expect = match crate::geometry::PlanFrame::from_config(req.camera) {
         Ok(plan) => crate::verify::expectation_from_task(task, &crate::geometry::Camera::from_config(req.camera), &plan, req.robot.body.length_m, req.thresholds),
-        Err(_) => crate::verify::Expectation { thresholds: req.thresholds, ..Default::default() },
+        Err(_) => crate::verify::Expectation { require_rest: true, thresholds: req.thresholds, ..Default::default() },
     };
     Ok(extract(ExtractRequest {
         video: &video,

@@ -201,6 +201,9 @@ pub struct Expectation {
     pub goal: Option<GoalRegion>,
     /// The objects on the ground.
     pub obstacles: Vec<Footprint>,
+    /// Whether the robot must be at rest at the end (a dream of a task, or a video with an
+    /// expected goal: a clip that ends mid-motion did not finish the action).
+    pub require_rest: bool,
     /// The bounds.
     pub thresholds: Thresholds,
 }
@@ -218,6 +221,8 @@ pub struct Evidence<'a> {
     pub goal: Option<GoalRegion>,
     /// The objects on the ground, if known.
     pub obstacles: &'a [Footprint],
+    /// Whether to check that the robot is at rest at the end.
+    pub require_rest: bool,
 }
 
 /// Which rule a check applies.
@@ -511,19 +516,21 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
             format!("path ends {d:.2} m from the goal region's centre ({:.2}, {:.2}) (within {:.2} m)", g.x_m, g.y_m, g.radius_m),
         ));
     }
-    let from = index_at(f, last.t_s - th.rate_window_s).min(f.len() - 2);
-    let tail = &f[from..];
-    let span = (last.t_s - tail[0].t_s).max(dt);
-    let end_speed = (last.x_m - tail[0].x_m).hypot(last.y_m - tail[0].y_m) / span;
-    let rest = (th.rest_speed_fraction * e.limits.max_linear_m_s).max(th.rest_speed_min_m_s);
-    checks.push(check(
-        CheckKind::AtRest,
-        end_speed,
-        rest,
-        "m/s",
-        end_speed <= rest,
-        format!("mean speed over the last {:.1} s: {end_speed:.2} m/s (at most {rest:.2} m/s)", th.rate_window_s),
-    ));
+    if e.require_rest {
+        let from = index_at(f, last.t_s - th.rate_window_s).min(f.len() - 2);
+        let tail = &f[from..];
+        let span = (last.t_s - tail[0].t_s).max(dt);
+        let end_speed = (last.x_m - tail[0].x_m).hypot(last.y_m - tail[0].y_m) / span;
+        let rest = (th.rest_speed_fraction * e.limits.max_linear_m_s).max(th.rest_speed_min_m_s);
+        checks.push(check(
+            CheckKind::AtRest,
+            end_speed,
+            rest,
+            "m/s",
+            end_speed <= rest,
+            format!("mean speed over the last {:.1} s: {end_speed:.2} m/s (at most {rest:.2} m/s): the clip ends before the robot stops", th.rate_window_s),
+        ));
+    }
     if !e.obstacles.is_empty() {
         let mut worst = (f64::INFINITY, "", 0usize);
         for (i, x) in f.iter().enumerate() {
@@ -583,7 +590,7 @@ mod tests {
     }
 
     fn run(frames: &[FrameEvidence], goal: Option<GoalRegion>, obstacles: &[Footprint]) -> Verification {
-        verify(&Evidence { frames, limits: LIMITS, half_width_m: 0.22, goal, obstacles }, &Thresholds::default())
+        verify(&Evidence { frames, limits: LIMITS, half_width_m: 0.22, goal, obstacles, require_rest: true }, &Thresholds::default())
     }
 
     fn failed(v: &Verification) -> Vec<CheckKind> {
@@ -690,7 +697,7 @@ pub fn expectation_from_task(
         let reach = radius(t) + 0.5 * robot_length_m + task.stop_distance_m.unwrap_or(0.3) + TARGET_SLACK_M;
         Some(GoalRegion { x_m: x, y_m: y, radius_m: reach })
     });
-    Expectation { goal, obstacles, thresholds }
+    Expectation { goal, obstacles, require_rest: true, thresholds }
 }
 
 /// See [`expectation_from_task`], m.
