@@ -13,10 +13,9 @@
 //! * [`detect`] — robot detection with a YOLO ONNX model through ONNX Runtime;
 //! * [`refine`] — command + scene → refined, grounded task ([`refine::Refiner`]; the VLM backend
 //!   over OpenAI-compatible servers in [`refine::openai`]);
-//! * [`scene`] — colour segmentation of the scene image and the objects it finds, on the ground
-//!   (for the offline built-in backends);
-//! * [`plan_path`] — grid A* + smoothing on the ground plane and its timing within the robot's
-//!   limits (the built-in dreamer's motion);
+//! * [`offline`] — what only the offline stand-ins use: the scene's colour segmentation
+//!   ([`offline::scene`]) and the built-in dreamer's A* motion ([`offline::motion`]);
+//! * [`backend`] — the toolbox both model backends share (HTTP client, image header, API keys);
 //! * [`dream`] — scene + refined task → generated video ([`dream::Dreamer`]; Cosmos-Predict 2.5
 //!   by command or HTTP in [`dream::cosmos`], the content-addressed [`dream::cache`]);
 //! * [`rng`] — the one seeded random number generator (RANSAC's samples, the built-in
@@ -34,6 +33,7 @@
 //! * [`path`] — from a recovered ground trajectory to the wire plan (resampling, smoothing,
 //!   speed profile within the robot's limits, start pose).
 
+pub mod backend;
 pub mod camera_motion;
 pub mod cancel;
 pub mod detect;
@@ -42,12 +42,11 @@ pub mod execute;
 pub mod filter;
 pub mod geometry;
 pub mod link;
+pub mod offline;
 pub mod path;
 pub mod pipeline;
-pub mod plan_path;
 pub mod refine;
 pub mod report;
 pub mod rng;
-pub mod scene;
 pub mod trajectory;
 pub mod video;

@@ -10,12 +10,13 @@ mod ci;
 use std::path::{Path, PathBuf};
 
 use host_planner::dream::builtin::{BuiltinDreamer, BuiltinDreamerConfig, Degradation};
-use host_planner::plan_path::motion::{plan_motion, MotionConfig};
+use host_planner::offline::motion::timing::{plan_motion, MotionConfig};
 use host_planner::dream::{DreamRequest, Dreamer};
 use host_planner::geometry::{Camera, PlanFrame};
-use host_planner::refine::builtin::{body_box_px, BuiltinRefiner, BuiltinRefinerConfig, KnownRobotPose};
+use host_planner::offline::body_box_px;
+use host_planner::refine::builtin::{BuiltinRefiner, BuiltinRefinerConfig, KnownRobotPose};
 use host_planner::refine::{CancelToken, ObjectRole, RefineRequest, RefinedTask, Refiner};
-use host_planner::scene::{find_objects, Footprint, SegmentConfig};
+use host_planner::offline::scene::{find_objects, Footprint, SegmentConfig};
 
 const SCENES: [&str; 3] = ["ugv-red-blue", "ugv-cylinder", "quadruped-obstacles"];
 
@@ -219,7 +220,7 @@ fn the_dream_video_decodes_to_93_frames_of_1280x704_with_its_ground_truth() {
                 let (mut n, mut hit) = (0, 0);
                 for y in b[1].max(0.0) as u32..b[3].min(703.0) as u32 {
                     for x in b[0].max(0.0) as u32..b[2].min(1279.0) as u32 {
-                        let (h, sat, v) = host_planner::scene::hsv(f.pixel(x, y).unwrap());
+                        let (h, sat, v) = host_planner::offline::scene::hsv(f.pixel(x, y).unwrap());
                         n += 1;
                         hit += usize::from((40.0..70.0).contains(&h) && sat > 0.45 && v > 0.3);
                     }

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use host_planner::geometry::{Camera, PlanFrame};
-use host_planner::scene::{find_objects, SegmentConfig};
+use host_planner::offline::scene::{find_objects, SegmentConfig};
 
 fn examples() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples")

@@ -10,8 +10,6 @@
 //! `SKIPPED: …` and passes, and under CI (`CI` set, and not empty, `0` or `false`) it fails.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
 
-#[path = "../../tests/support/ci.rs"]
-mod ci;
 
 mod backend_common;
 
@@ -33,7 +31,7 @@ fn example(name: &str) -> PathBuf {
 }
 
 fn skip_or_fail(test: &str, why: &str) {
-    assert!(!ci::ci(), "{test}: {why} (required in CI)");
+    assert!(!backend_common::ci::ci(), "{test}: {why} (required in CI)");
     println!("SKIPPED: {test}: {why}");
 }
 

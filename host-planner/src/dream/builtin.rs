@@ -10,12 +10,12 @@
 //!
 //! Steps:
 //! 1. **Scene** — the image is resized and cropped to the frame size; objects are segmented and
-//!    placed on the ground ([`crate::scene`]), the robot's pixels left out.
+//!    placed on the ground ([`crate::offline::scene`]), the robot's pixels left out.
 //! 2. **Motion** — the goal lies `stop_distance_m` in front of the target's surface on the line
 //!    from the robot (or the nearest free bearing around it); every object is an obstacle
 //!    inflated by the robot's half width plus a clearance (the task's `clearance_m` for the
 //!    objects to avoid, 5 cm for the rest); ground the camera does not see is blocked. The path
-//!    and its timing come from [`crate::plan_path::motion`], within 90 % of the robot's limits. A
+//!    and its timing come from [`crate::offline::motion::motion`], within 90 % of the robot's limits. A
 //!    task without a target drives 1.5 m along the asked turn.
 //! 3. **Rendering** — the robot is removed (each row of its box filled from the floor beside it on
 //!    the same row, i.e. at the same depth, with feathered seams); its appearance (the pixels that
@@ -38,13 +38,13 @@ use image::RgbImage;
 use super::{cosmos_input_transform, Dream, DreamError, DreamRequest, Dreamer};
 use crate::geometry::camera::ResizeCrop;
 use crate::geometry::{Camera, PlanFrame};
-use crate::plan_path::motion::{plan_motion, MotionConfig};
-use crate::plan_path::PlannerConfig;
+use crate::offline::motion::timing::{plan_motion, MotionConfig};
+use crate::offline::motion::PlannerConfig;
 use shared_types::geometry::wrap_angle_rad as wrap;
-use crate::refine::builtin::{body_box_px, heading_from_label};
+use crate::offline::body_box_px;
 use crate::refine::ObjectRole;
 use crate::rng::SplitMix64 as SplitMix;
-use crate::scene::{find_objects, GroundObject, SegmentConfig};
+use crate::offline::scene::{find_objects, GroundObject, SegmentConfig};
 use crate::video::{VideoWriter, WriterOptions};
 
 /// The model name in every [`Dream`] this backend makes.
@@ -439,7 +439,8 @@ impl Dreamer for BuiltinDreamer {
             .find(|g| g.role == ObjectRole::Robot)
             .ok_or_else(|| backend("the task has no robot in its grounding (the built-in dreamer needs where the robot is)"))?;
         let start = robot_g.object.ground_m.ok_or_else(|| backend("the task's robot has no ground position"))?;
-        let start_yaw = heading_from_label(&robot_g.object.label);
+        // The robot's start heading (a refiner that does not know it leaves it out: facing +x).
+        let start_yaw = robot_g.object.heading_rad.unwrap_or(0.0);
         let b0 = body_box_px(&camera, &plan_frame, req.robot, start[0], start[1], start_yaw)
             .ok_or_else(|| backend("the robot's start pose is not in front of the camera"))?;
         let detected = robot_g.object.bbox_px.map(|b| {

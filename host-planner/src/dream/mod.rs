@@ -313,7 +313,7 @@ impl<T: Dreamer + ?Sized> Dreamer for Box<T> {
 pub fn apply_options<S: AsRef<str>>(options: &[S], mut set: impl FnMut(&str, &str) -> Result<(), DreamError>) -> Result<(), DreamError> {
     for o in options {
         let o = o.as_ref();
-        let (k, v) = crate::refine::split_option(o)
+        let (k, v) = crate::backend::split_option(o)
             .ok_or_else(|| DreamError::Config { field: o.into(), reason: "must be key=value".into() })?;
         set(k, v)?;
     }
@@ -351,9 +351,9 @@ pub fn cosmos_input_transform(width: u32, height: u32, target_width: u32, target
 }
 
 /// Read an image file's bytes and header, as a [`DreamError::Scene`] on failure.
-pub(crate) fn read_scene(path: &Path) -> Result<(Vec<u8>, crate::refine::image::ImageHeader), DreamError> {
+pub(crate) fn read_scene(path: &Path) -> Result<(Vec<u8>, crate::backend::image::ImageHeader), DreamError> {
     let bytes = std::fs::read(path).map_err(|e| DreamError::Scene { path: path.to_path_buf(), reason: e.to_string() })?;
-    let header = crate::refine::image::read_header(&bytes).map_err(|e| DreamError::Scene { path: path.to_path_buf(), reason: e.to_string() })?;
+    let header = crate::backend::image::read_header(&bytes).map_err(|e| DreamError::Scene { path: path.to_path_buf(), reason: e.to_string() })?;
     Ok((bytes, header))
 }
 

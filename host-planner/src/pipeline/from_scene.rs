@@ -155,7 +155,7 @@ impl PlanError {
 /// Reads the scene image and checks that it is a PNG, JPEG or WebP image.
 fn read_scene(path: &Path) -> Result<Vec<u8>, PlanError> {
     let bytes = std::fs::read(path).map_err(|e| PlanError::Scene { path: path.to_path_buf(), reason: e.to_string() })?;
-    crate::refine::image::read_header(&bytes).map_err(|e| PlanError::Scene { path: path.to_path_buf(), reason: format!("not a usable scene image: {e}") })?;
+    crate::backend::image::read_header(&bytes).map_err(|e| PlanError::Scene { path: path.to_path_buf(), reason: format!("not a usable scene image: {e}") })?;
     Ok(bytes)
 }
 

@@ -13,7 +13,7 @@
 //!   slowly / quickly / at N m/s; stop N m (or cm) before / in front of / short of X; keep N m
 //!   clearance; turn / curve / keep left or right. Objects are named by colour and/or shape
 //!   ("the blue box", "the green one", "the cylinder").
-//! * **Grounding**: objects by colour segmentation ([`crate::scene`]) placed on the ground with
+//! * **Grounding**: objects by colour segmentation ([`crate::offline::scene`]) placed on the ground with
 //!   the camera file; the robot by the YOLO detector ([`crate::detect`]). If the detector cannot
 //!   run (no model file, no ONNX Runtime) and a [`KnownRobotPose`] was given — or, by default,
 //!   a `scene.json` lies beside the scene image (the shipped examples' metadata, of which only
@@ -21,9 +21,9 @@
 //!   in the task's provenance and robot label — never silently.
 //! * **Robot heading**: a detection box does not tell which way the robot faces; the built-in
 //!   assumes it faces away from the camera (plan +x), as in the paper's third-person setups and
-//!   every shipped example. A known pose carries its own heading. Either way the robot's label
-//!   ends in `"(heading N°)"` — the convention `dream::builtin` reads the start heading
-//!   from, since [`SceneObject`] has no heading field.
+//!   every shipped example. A known pose carries its own heading. Either way the robot's
+//!   grounding carries it in [`SceneObject::heading_rad`] (what `dream::builtin` starts the
+//!   robot with), and its label states it for people (`"(heading N°)"`).
 //!
 //! A command it cannot ground fails with [`RefineError::NotGrounded`], naming what is missing and
 //! what was found: "no blue object found in the scene; found: red box, green cylinder".
@@ -38,7 +38,8 @@ use crate::detect::track::classes_for_kind;
 use crate::detect::{DetectError, Detector, DetectorConfig};
 use crate::geometry::{Camera, PlanFrame};
 use crate::geometry::ground_pose::{fit_ground_pose, BodyBox, BoundingBox, GroundFitConfig, YawPrior};
-use crate::scene::{find_objects, ColourName, GroundObject, SegmentConfig, ShapeName};
+use crate::offline::body_box_px;
+use crate::offline::scene::{find_objects, ColourName, GroundObject, SegmentConfig, ShapeName};
 use shared_types::geometry::wrap_angle_rad as wrap;
 
 /// The model name the built-in reports (so every record says what produced it).
@@ -393,14 +394,6 @@ fn detector_unavailable(e: &DetectError) -> bool {
     )
 }
 
-/// The body box's image box at a ground pose (its 8 corners projected), px.
-pub fn body_box_px(camera: &Camera, plan: &PlanFrame, robot: &RobotConfig, x_m: f64, y_m: f64, yaw_rad: f64) -> Option<[f64; 4]> {
-    // The same visible-shape model as the extraction's ground fit (with the robot file's ground
-    // footprint, if any), so a dream's robot is drawn the way the extraction measures it.
-    let b = BodyBox::from(&robot.body).image_box(camera, plan, &crate::geometry::ground_pose::GroundPose { x_m, y_m, yaw_rad })?;
-    Some([b.u_min_px, b.v_min_px, b.u_max_px, b.v_max_px])
-}
-
 fn fallback_fix(pose: &KnownRobotPose, camera: &Camera, plan: &PlanFrame, robot: &RobotConfig, why: &str) -> Result<RobotFix, RefineError> {
     let bbox_px = body_box_px(camera, plan, robot, pose.x_m, pose.y_m, pose.yaw_rad).ok_or_else(|| RefineError::Backend {
         backend: "builtin".into(),
@@ -493,6 +486,7 @@ fn scene_object(o: &GroundObject) -> SceneObject {
         image_px: Some(o.image_px),
         bbox_px: Some(o.bbox_px),
         ground_m: Some(o.footprint.centre()),
+        heading_rad: None,
     }
 }
 
@@ -503,7 +497,7 @@ fn not_found(r: &ObjectRef, objects: &[GroundObject]) -> RefineError {
     }
 }
 
-/// The label prefix and heading convention the built-in dreamer reads.
+/// The robot's label: its kind and the heading it starts with, for people.
 pub fn robot_label(kind: RobotKind, yaw_rad: f64) -> String {
     let noun = match kind {
         RobotKind::DiffDrive => "robot (UGV)",
@@ -512,13 +506,11 @@ pub fn robot_label(kind: RobotKind, yaw_rad: f64) -> String {
     format!("{noun} (heading {:.1}°)", yaw_rad.to_degrees())
 }
 
-/// The start heading written by [`robot_label`], rad (0 when the label has none).
-pub fn heading_from_label(label: &str) -> f64 {
-    label
-        .rsplit_once("(heading ")
-        .and_then(|(_, rest)| rest.split('°').next())
-        .and_then(|v| v.trim().parse::<f64>().ok())
-        .map_or(0.0, f64::to_radians)
+/// The start heading the robot's grounding carries ([`SceneObject::heading_rad`]), rad: `yaw_rad`
+/// to the 0.1° its label states, so that a dream starts the robot exactly where the label says
+/// (and the shipped demos' dreams stay the ones they were).
+pub fn stated_heading_rad(yaw_rad: f64) -> f64 {
+    format!("{:.1}", yaw_rad.to_degrees()).parse::<f64>().map_or(0.0, f64::to_radians)
 }
 
 
@@ -719,6 +711,7 @@ impl Refiner for BuiltinRefiner {
                 image_px: robot_image,
                 bbox_px: Some(robot_fix.bbox_px),
                 ground_m: Some(start),
+                heading_rad: Some(stated_heading_rad(yaw0)),
             },
         }];
         for (i, o) in objects.iter().enumerate() {
@@ -759,13 +752,13 @@ impl Refiner for BuiltinRefiner {
 /// Cosmos-length dream (93 frames at 16 fps), within 90 % of the robot's speed limit; the prompt
 /// is rewritten with the new speed.
 fn fit_speed_to_dream(task: &mut RefinedTask, objects: &[GroundObject], camera: &Camera, plan: &PlanFrame, robot: &RobotConfig, start: [f64; 2], yaw0: f64) {
-    let cfg = crate::plan_path::motion::MotionConfig::default();
+    let cfg = crate::offline::motion::timing::MotionConfig::default();
     let cap = robot.limits.max_linear_m_s * cfg.limit_fraction;
     let Some(old) = task.speed_m_s else { return };
     let mut speed = old;
     for _ in 0..12 {
         task.speed_m_s = Some(speed);
-        match crate::plan_path::motion::plan_motion(task, objects, camera, plan, robot, start, yaw0, &cfg) {
+        match crate::offline::motion::timing::plan_motion(task, objects, camera, plan, robot, start, yaw0, &cfg) {
             Ok(m) if !m.completes_in_video && speed < cap => speed = (speed * 1.2).min(cap),
             _ => break,
         }
@@ -809,9 +802,9 @@ mod tests {
     }
 
     #[test]
-    fn heading_round_trips_through_the_label() {
+    fn the_stated_heading_is_the_labels() {
         let l = robot_label(RobotKind::Quadruped, 0.5);
-        assert!((heading_from_label(&l) - 0.5).abs() < 1e-3, "{l}");
-        assert_eq!(heading_from_label("robot"), 0.0);
+        assert!((stated_heading_rad(0.5) - 0.5).abs() < 1e-3, "{l}");
+        assert!(l.ends_with(&format!("(heading {:.1}°)", stated_heading_rad(0.5).to_degrees())), "{l}");
     }
 }

@@ -24,17 +24,16 @@
 
 pub mod builtin;
 pub mod ground;
-pub mod image;
 pub mod openai;
 pub mod schema;
 
-pub(crate) mod http;
 
 use std::path::{Path, PathBuf};
 
 use hw_config::{CameraConfig, RobotConfig};
 use serde::{Deserialize, Serialize};
 
+pub use crate::backend::split_option;
 pub use crate::cancel::CancelToken;
 
 /// Everything a refiner may look at.
@@ -93,12 +92,18 @@ pub struct SceneObject {
     pub bbox_px: Option<[f64; 4]>,
     /// Where it is on the ground: `[x, y]` in the plan frame, m (when known).
     pub ground_m: Option<[f64; 2]>,
+    /// Which way it faces on the ground, rad in the plan frame (counter-clockwise from +x): the
+    /// robot's start heading, for a refiner that knows it (the built-in). Not part of the JSON
+    /// (a VLM does not give it; the robot's label states it for people), so a task read back from
+    /// a file has `None`.
+    #[serde(skip)]
+    pub heading_rad: Option<f64>,
 }
 
 impl SceneObject {
     /// An object known only by its label.
     pub fn labelled(label: impl Into<String>) -> Self {
-        Self { label: label.into(), colour: None, shape: None, image_px: None, bbox_px: None, ground_m: None }
+        Self { label: label.into(), colour: None, shape: None, image_px: None, bbox_px: None, ground_m: None, heading_rad: None }
     }
 }
 
@@ -226,7 +231,7 @@ pub struct ReplyGrounded {
 
 impl From<ReplyObject> for SceneObject {
     fn from(o: ReplyObject) -> Self {
-        Self { label: o.label, colour: o.colour, shape: o.shape, image_px: o.image_px, bbox_px: o.bbox_px, ground_m: None }
+        Self { label: o.label, colour: o.colour, shape: o.shape, image_px: o.image_px, bbox_px: o.bbox_px, ground_m: None, heading_rad: None }
     }
 }
 
@@ -255,6 +260,7 @@ impl TaskReply {
                         image_px: g.image_px,
                         bbox_px: g.bbox_px,
                         ground_m: None,
+                        heading_rad: None,
                     },
                 })
                 .collect(),
@@ -400,21 +406,6 @@ impl<T: Refiner + ?Sized> Refiner for Box<T> {
     }
 }
 
-/// Split a `key=value` option (as given to `--refiner-opt` / `--dreamer-opt`).
-pub fn split_option(opt: &str) -> Option<(&str, &str)> {
-    let (k, v) = opt.split_once('=')?;
-    let k = k.trim();
-    (!k.is_empty()).then_some((k, v.trim()))
-}
-
-/// Cut `text` to at most `max_chars` characters, marking the cut; for error messages.
-pub(crate) fn excerpt(text: &str, max_chars: usize) -> String {
-    let mut out: String = text.chars().take(max_chars).collect();
-    if text.chars().count() > max_chars {
-        out.push('…');
-    }
-    out.replace('\n', "\\n")
-}
 
 #[cfg(test)]
 mod tests {
@@ -449,11 +440,5 @@ mod tests {
     fn not_grounded_lists_what_was_found() {
         let e = RefineError::NotGrounded { missing: "no blue object found in the scene".into(), found: vec!["red box".into(), "green cylinder".into()] };
         assert_eq!(e.to_string(), "no blue object found in the scene; found: red box, green cylinder");
-    }
-
-    #[test]
-    fn excerpt_cuts_and_marks() {
-        assert_eq!(excerpt("abcdef", 3), "abc…");
-        assert_eq!(excerpt("a\nb", 10), "a\\nb");
     }
 }

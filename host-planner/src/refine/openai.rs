@@ -39,10 +39,12 @@ use base64::Engine as _;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use super::http::{self, Client, Failure};
-use super::image::read_header;
+pub use crate::backend::ApiKey;
+use crate::backend::http::{self, Client, Failure};
+use crate::backend::image::read_header;
 use super::schema::{parse_reply, reply_schema, ReplyLimits};
-use super::{excerpt, Provenance, RefineError, RefineRequest, RefinedTask, Refiner};
+use super::{Provenance, RefineError, RefineRequest, RefinedTask, Refiner};
+use crate::backend::excerpt;
 
 /// Which request shape the server speaks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -227,33 +229,13 @@ impl OpenAiConfig {
     }
 }
 
-/// An API key read from the environment. Its `Debug` output never shows it.
-#[derive(Clone, PartialEq, Eq)]
-pub struct ApiKey(String);
-
 impl ApiKey {
     /// Read the key from `var`; an unset or empty variable is an error naming it.
     pub fn from_env(var: &str) -> Result<Self, RefineError> {
         match std::env::var(var) {
-            Ok(v) if !v.trim().is_empty() => Ok(Self(v.trim().to_string())),
+            Ok(v) if !v.trim().is_empty() => Ok(Self::new(v.trim())),
             _ => Err(RefineError::MissingApiKey { var: var.into() }),
         }
-    }
-
-    /// Wrap a secret obtained elsewhere.
-    pub(crate) fn new(secret: &str) -> Self {
-        Self(secret.to_string())
-    }
-
-    /// The secret itself (only for the `Authorization` header).
-    pub(crate) fn expose(&self) -> &str {
-        &self.0
-    }
-}
-
-impl std::fmt::Debug for ApiKey {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("ApiKey(***)")
     }
 }
 
@@ -332,7 +314,7 @@ impl OpenAiRefiner {
         let key = match config.api_key_env.as_deref() {
             None => None,
             Some(var) => match lookup(var) {
-                Some(v) if !v.trim().is_empty() => Some(ApiKey(v.trim().to_string())),
+                Some(v) if !v.trim().is_empty() => Some(ApiKey::new(v.trim())),
                 _ => return Err(RefineError::MissingApiKey { var: var.into() }),
             },
         };
@@ -592,7 +574,7 @@ mod tests {
 
     #[test]
     fn api_key_is_never_in_debug_output() {
-        let k = ApiKey("sk-secret-123".into());
+        let k = ApiKey::new("sk-secret-123");
         assert_eq!(format!("{k:?}"), "ApiKey(***)");
         assert!(matches!(ApiKey::from_env("DTN_SURELY_UNSET_VAR_8731"), Err(RefineError::MissingApiKey { .. })));
     }

@@ -22,9 +22,9 @@ use serde_json::{json, Value};
 
 use super::CosmosSettings;
 use crate::dream::{cosmos_input_transform, probe_video, read_scene, Dream, DreamError, DreamRequest, Dreamer};
-use crate::refine::excerpt;
-use crate::refine::http::{self, Client, Failure};
-use crate::refine::openai::ApiKey;
+use crate::backend::excerpt;
+use crate::backend::http::{self, Client, Failure};
+use crate::backend::ApiKey;
 
 /// How the image goes into the request's `image` field.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -156,7 +156,7 @@ pub(crate) fn check_base_url(url: &str) -> Result<(), String> {
 }
 
 /// The `Authorization` header for a bearer token, if any.
-pub(crate) fn bearer(key: Option<&super::openai::ApiKey>) -> Vec<(String, String)> {
+pub(crate) fn bearer(key: Option<&super::ApiKey>) -> Vec<(String, String)> {
     key.map(|k| vec![("Authorization".to_string(), format!("Bearer {}", k.expose()))]).unwrap_or_default()
 }
 

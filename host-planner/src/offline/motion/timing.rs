@@ -14,7 +14,7 @@
 use super::{plan, point_free, time_parametrize, Obstacle, PlanError, PlanRequest, PlannerConfig, TimedPose};
 use crate::geometry::{Camera, PlanFrame};
 use crate::refine::{RefinedTask, TurnDirection};
-use crate::scene::{Footprint, GroundObject};
+use crate::offline::scene::{Footprint, GroundObject};
 
 /// Video length and limit margin of a motion.
 #[derive(Debug, Clone, PartialEq)]

@@ -2,7 +2,7 @@
 //! motion the built-in dreamer (`dream::builtin`) renders.
 //!
 //! In: the start pose and a goal point in the **plan frame** (m, rad), obstacle footprints
-//! ([`crate::scene::Footprint`]) each with its clearance, the robot's half width, and a test for
+//! ([`crate::offline::scene::Footprint`]) each with its clearance, the robot's half width, and a test for
 //! the ground points the camera sees. Out: a smoothed polyline ([`plan`]) and a trajectory of
 //! timed poses ([`time_parametrize`]; s, m, rad).
 //!
@@ -17,7 +17,7 @@
 //! by the cruise speed, by `ω_max / |κ|` on curves, and by the acceleration and deceleration
 //! limits (a forward–backward pass); angular rates by `max_angular_rad_s` with trapezoidal ramps.
 
-pub mod motion;
+pub mod timing;
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -25,7 +25,7 @@ use std::collections::BinaryHeap;
 use hw_config::robot::Limits;
 
 use crate::geometry::polyline;
-use crate::scene::Footprint;
+use crate::offline::scene::Footprint;
 use shared_types::geometry::wrap_angle_rad as wrap;
 
 /// An obstacle for the planner.
