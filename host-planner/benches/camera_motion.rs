@@ -15,7 +15,7 @@ use host_planner::camera_motion::image::{GrayImage, Pyramid};
 use host_planner::camera_motion::{summarize, CameraMotionConfig, CameraMotionEstimator};
 use host_planner::geometry::camera::Camera;
 use host_planner::geometry::ground_pose::BoundingBox;
-use host_planner::geometry::plan_frame::PlanFrame;
+use host_planner::geometry::plan_frame::GroundPlane;
 use host_planner::pipeline::read_boxes_csv;
 
 /// This thread's time on a CPU (`/proc/thread-self/schedstat`, ns; Linux): much less disturbed
@@ -43,7 +43,7 @@ fn main() {
     let boxes = read_boxes_csv(&case.join("boxes.csv"), "robot").unwrap();
     let cfg = hw_config::CameraConfig::load(case.join("camera.toml")).unwrap();
     let camera = Camera::from_config(&cfg);
-    let first = PlanFrame::from_config(&cfg).unwrap();
+    let first = GroundPlane::from_config(&cfg).unwrap();
     let n = frames.len();
     let mcfg = CameraMotionConfig::default();
     let (mut gray_t, mut pyr_t, mut all_t, mut cpu_t) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());

@@ -12,7 +12,7 @@ use host_planner::geometry::camera::Camera;
 use host_planner::geometry::ground_pose::{fit_ground_pose, BodyBox, GroundFitConfig, GroundPose};
 use host_planner::geometry::homography::{find_homography_ransac, homography_4pt, homography_dlt, transfer, HomographyRansacConfig};
 use host_planner::geometry::ippe::{solve_ippe, solve_ippe_square, square_model};
-use host_planner::geometry::plan_frame::PlanFrame;
+use host_planner::geometry::plan_frame::GroundPlane;
 use nalgebra::{Isometry3, Matrix3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -68,7 +68,7 @@ fn bench(c: &mut Criterion) {
     let cfg = HomographyRansacConfig::default();
     c.bench_function("homography_ransac_500_30pct", |b| b.iter(|| find_homography_ransac(black_box(&src), black_box(&dst), &cfg).unwrap()));
 
-    let plan = PlanFrame::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
+    let plan = GroundPlane::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
     let body = BodyBox::cuboid(0.6, 0.45, 0.3, 0.05);
     let bbox = body.image_box(&cam, &plan, &GroundPose { x_m: 3.0, y_m: 0.4, yaw_rad: 0.7 }).unwrap();
     c.bench_function("ground_fit", |b| b.iter(|| fit_ground_pose(&cam, &plan, &body, black_box(&bbox), &GroundFitConfig::default()).unwrap()));

@@ -30,7 +30,7 @@
 //!   (`demo --execute`): rig, run, score;
 //! * [`report`] — the output folder: plan.json/plan.bin, trajectory.csv, overlay, annotated
 //!   video, plot, report.json, written atomically;
-//! * [`path`] — from a recovered ground trajectory to the wire plan (resampling, smoothing,
+//! * [`plan_build`] — from a recovered ground trajectory to the wire plan (resampling, smoothing,
 //!   speed profile within the robot's limits, start pose).
 
 pub mod backend;
@@ -43,7 +43,7 @@ pub mod filter;
 pub mod geometry;
 pub mod link;
 pub mod offline;
-pub mod path;
+pub mod plan_build;
 pub mod pipeline;
 pub mod refine;
 pub mod report;

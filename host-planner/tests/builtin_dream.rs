@@ -12,11 +12,11 @@ use std::path::{Path, PathBuf};
 use host_planner::dream::builtin::{BuiltinDreamer, BuiltinDreamerConfig, Degradation};
 use host_planner::offline::motion::timing::{plan_motion, MotionConfig};
 use host_planner::dream::{DreamRequest, Dreamer};
-use host_planner::geometry::{Camera, PlanFrame};
+use host_planner::geometry::{Camera, GroundPlane};
 use host_planner::offline::body_box_px;
 use host_planner::refine::builtin::{BuiltinRefiner, BuiltinRefinerConfig, KnownRobotPose};
 use host_planner::refine::{CancelToken, ObjectRole, RefineRequest, RefinedTask, Refiner};
-use host_planner::offline::scene::{find_objects, Footprint, SegmentConfig};
+use host_planner::offline::scene::{find_objects, ObstacleShape, SegmentConfig};
 
 const SCENES: [&str; 3] = ["ugv-red-blue", "ugv-cylinder", "quadruped-obstacles"];
 
@@ -28,7 +28,7 @@ fn truth(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("scene.json")).unwrap()).unwrap()
 }
 
-fn truth_footprints(t: &serde_json::Value) -> Vec<(String, Footprint)> {
+fn truth_footprints(t: &serde_json::Value) -> Vec<(String, ObstacleShape)> {
     t["objects"]
         .as_array()
         .unwrap()
@@ -37,9 +37,9 @@ fn truth_footprints(t: &serde_json::Value) -> Vec<(String, Footprint)> {
             let c = [o["x_m"].as_f64().unwrap(), o["y_m"].as_f64().unwrap()];
             let f = o["footprint_m"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect::<Vec<_>>();
             let fp = if o["shape"] == "cylinder" {
-                Footprint::Disc { centre: c, radius_m: f[0] / 2.0 }
+                ObstacleShape::Disc { centre: c, radius_m: f[0] / 2.0 }
             } else {
-                Footprint::Rect { centre: c, half_depth_m: f[0] / 2.0, half_width_m: f[1] / 2.0, yaw_rad: o["yaw_rad"].as_f64().unwrap() }
+                ObstacleShape::Rect { centre: c, half_depth_m: f[0] / 2.0, half_width_m: f[1] / 2.0, yaw_rad: o["yaw_rad"].as_f64().unwrap() }
             };
             (o["label"].as_str().unwrap().to_string(), fp)
         })
@@ -89,7 +89,7 @@ fn every_example_motion_is_collision_free_within_limits_and_stops_at_the_target(
         let cam_cfg = hw_config::CameraConfig::load(dir.join("camera.toml")).unwrap();
         let robot = hw_config::RobotConfig::load(dir.join("robot.toml")).unwrap();
         let camera = Camera::from_config(&cam_cfg);
-        let plan_frame = PlanFrame::from_config(&cam_cfg).unwrap();
+        let plan_frame = GroundPlane::from_config(&cam_cfg).unwrap();
         let img = image::open(dir.join("scene.png")).unwrap().to_rgb8();
         let truth_objects = truth_footprints(&t);
         let half_w = robot.body.width_m / 2.0;
@@ -215,7 +215,7 @@ fn the_dream_video_decodes_to_93_frames_of_1280x704_with_its_ground_truth() {
         // and fills the box of its final pose.
         if scene == "ugv-red-blue" {
             let cam = Camera::from_config(&camera);
-            let pf = PlanFrame::from_config(&camera).unwrap();
+            let pf = GroundPlane::from_config(&camera).unwrap();
             let yellow = |f: &host_planner::video::Frame, b: [f64; 4]| {
                 let (mut n, mut hit) = (0, 0);
                 for y in b[1].max(0.0) as u32..b[3].min(703.0) as u32 {

@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use host_planner::geometry::{Camera, PlanFrame};
+use host_planner::geometry::{Camera, GroundPlane};
 use host_planner::offline::scene::{find_objects, SegmentConfig};
 
 fn examples() -> PathBuf {
@@ -18,7 +18,7 @@ fn segmentation_matches_the_rendered_truth_on_every_example() {
         let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("scene.json")).unwrap()).unwrap();
         let cam_cfg = hw_config::CameraConfig::load(dir.join("camera.toml")).unwrap();
         let camera = Camera::from_config(&cam_cfg);
-        let plan = PlanFrame::from_config(&cam_cfg).unwrap();
+        let plan = GroundPlane::from_config(&cam_cfg).unwrap();
         let img = image::open(dir.join("scene.png")).unwrap().to_rgb8();
         let rb = truth["robot"]["bbox_px"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect::<Vec<_>>();
         let cfg = SegmentConfig { exclude_px: vec![[rb[0] - 4.0, rb[1] - 4.0, rb[2] + 4.0, rb[3] + 4.0]], ..SegmentConfig::default() };

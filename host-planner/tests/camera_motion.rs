@@ -8,7 +8,7 @@
 use host_planner::camera_motion::{CameraMotionConfig, CameraMotionEstimator, MotionStatus};
 use host_planner::geometry::camera::Camera;
 use host_planner::geometry::ground_pose::BoundingBox;
-use host_planner::geometry::plan_frame::PlanFrame;
+use host_planner::geometry::plan_frame::GroundPlane;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 const W: u32 = 640;
@@ -90,7 +90,7 @@ struct Result_ {
 
 fn run(name: &str, poses: &[Isometry3<f64>]) -> Result_ {
     let cam = camera();
-    let first = PlanFrame::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
+    let first = GroundPlane::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
     assert!((poses[0].to_homogeneous() - first.camera_from_plan.to_homogeneous()).norm() < 1e-12);
     let mut est = CameraMotionEstimator::new(&cam, &first, CameraMotionConfig::default());
     let (mut max_pos, mut max_rot, mut keyframes) = (0.0f64, 0.0f64, 0);
@@ -117,7 +117,7 @@ fn run(name: &str, poses: &[Isometry3<f64>]) -> Result_ {
 /// `camera_from_plan` of a camera whose centre is at `c` (plan frame) with the first camera's
 /// tilt, turned by `yaw` about the vertical.
 fn pose_at(c: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
-    let first = PlanFrame::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
+    let first = GroundPlane::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
     let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * first.plan_from_camera.rotation;
     Isometry3::from_parts(Translation3::from(c), r).inverse()
 }

@@ -18,7 +18,7 @@ mod ci;
 use std::path::{Path, PathBuf};
 
 use host_planner::execute::{execute_plan, find_dtn_robot, ExecuteConfig};
-use host_planner::path::{build_path, PathSettings, PlanMeta, SpeedLimits};
+use host_planner::plan_build::{build_path, PathSettings, PlanMeta, SpeedLimits};
 use shared_types::names::PlanId;
 
 fn example(name: &str) -> PathBuf {

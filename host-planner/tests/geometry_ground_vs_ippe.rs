@@ -9,7 +9,7 @@
 
 use host_planner::geometry::camera::Camera;
 use host_planner::geometry::ground_pose::{fit_ground_pose, ippe_bbox_position, BodyBox, GroundFitConfig, GroundPose, YawPrior};
-use host_planner::geometry::plan_frame::PlanFrame;
+use host_planner::geometry::plan_frame::GroundPlane;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -30,7 +30,7 @@ fn ground_fit_beats_ippe_on_bounding_boxes() {
     let cam_cfg = hw_config::CameraConfig::from_toml_str(hw_config::profiles::CAMERA_ELEVATED_1280X704, "cameras/elevated-1280x704.toml").unwrap();
     let robot = hw_config::RobotConfig::from_toml_str(hw_config::profiles::ROBOT_UGV_ODRIVE, "robots/ugv-odrive.toml").unwrap();
     let camera = Camera::from_config(&cam_cfg);
-    let plan = PlanFrame::from_config(&cam_cfg).unwrap();
+    let plan = GroundPlane::from_config(&cam_cfg).unwrap();
     let body = BodyBox::from(&robot.body);
     let rect_width_m = 0.5 * (body.length_m + body.width_m);
     let mut rng = ChaCha8Rng::seed_from_u64(2014);

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use host_planner::cancel::CancelToken;
 use host_planner::geometry::camera::Camera;
 use host_planner::geometry::ground_pose::{BodyBox, GroundPose};
-use host_planner::geometry::plan_frame::PlanFrame;
+use host_planner::geometry::plan_frame::GroundPlane;
 use host_planner::link::plan_file::PlanFile;
 use host_planner::pipeline::{exit_code, extract, DetectionSource, ExtractRequest, PipelineError};
 use host_planner::trajectory::{TrajectoryConfig, TrajectoryError};
@@ -63,7 +63,7 @@ fn fixture(name: &str) -> Fixture {
     let cfg = hw_config::RobotConfig::from_toml_str(robot, "robot.toml").unwrap();
     let body = BodyBox::from(&cfg.body);
     let cam = Camera::pinhole(W, H, 502.5, 502.5, 320.0, 176.0);
-    let plan = PlanFrame::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
+    let plan = GroundPlane::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
     let (mut boxes, mut truth_csv, mut truth) = (String::from("frame,x0,y0,x1,y1\n"), String::from("frame,t,x,y,yaw\n"), Vec::new());
     for k in 0..FRAMES {
         let s = k as f64 / (FRAMES - 1) as f64;

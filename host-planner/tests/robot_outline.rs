@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use host_planner::geometry::camera::Camera;
 use host_planner::geometry::ground_pose::{BodyBox, GroundPose};
-use host_planner::geometry::plan_frame::PlanFrame;
+use host_planner::geometry::plan_frame::GroundPlane;
 
 fn example(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples").join(name)
@@ -29,7 +29,7 @@ fn example_outlines_match_the_rendered_robot() {
         // `robot_outline.py --check` does.
         let mask: Vec<f64> = r["bbox_px"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
         let camera = Camera::from_config(&camera_cfg);
-        let plan = PlanFrame::from_config(&camera_cfg).unwrap();
+        let plan = GroundPlane::from_config(&camera_cfg).unwrap();
         let outline = BodyBox::from(&robot.body);
         assert!(outline.outline.as_ref().is_some_and(|o| o.len() == 40), "{name}: the robot file has no 40-point outline");
         let cuboid = BodyBox { outline: None, ..outline.clone() };

@@ -7,7 +7,7 @@
 use host_planner::camera_motion::{CameraPoseEstimate, MotionStatus};
 use host_planner::geometry::camera::Camera;
 use host_planner::geometry::ground_pose::{BodyBox, GroundPose};
-use host_planner::geometry::plan_frame::PlanFrame;
+use host_planner::geometry::plan_frame::GroundPlane;
 use host_planner::trajectory::{compare_with_truth, extract_trajectory, BoxSource, Observation, PointFlag, PoseMethod, TrajectoryConfig, TrajectoryError};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -29,7 +29,7 @@ struct Scenario {
 
 fn scenario(moving_camera: bool, seed: u64) -> Scenario {
     let camera = Camera::pinhole(1280, 704, 1005.0, 1005.0, 640.0, 352.0);
-    let first = PlanFrame::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
+    let first = GroundPlane::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
     let body = BodyBox::cuboid(0.61, 0.42, 0.25, 0.0);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = 93;

@@ -113,12 +113,12 @@ pub fn refine_pose(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::plan_frame::PlanFrame;
+    use crate::geometry::plan_frame::GroundPlane;
 
     #[test]
     fn decomposition_inverts_the_ground_homography() {
         let k = Matrix3::new(1005.0, 0.0, 640.0, 0.0, 1005.0, 352.0, 0.0, 0.0, 1.0);
-        let first = PlanFrame::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap().camera_from_plan;
+        let first = GroundPlane::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap().camera_from_plan;
         // A moved camera: 0.3 m forward, 0.2 m left, 0.1 m lower, panned 8°, rolled 2°.
         let motion = Isometry3::from_parts(
             Translation3::new(0.3, 0.2, -0.1),

@@ -1,7 +1,7 @@
 //! Camera motion: the virtual camera's pose in every frame of a dream, relative to the first.
 //!
 //! In: the frames of a video (8-bit RGB, in order), the first frame's camera ([`Camera`],
-//! intrinsics at the video's resolution) and [`PlanFrame`] (from the mount), and per frame the
+//! intrinsics at the video's resolution) and [`GroundPlane`] (from the mount), and per frame the
 //! robot's box (pixels, to keep features off the moving robot). Out: per frame a
 //! [`CameraPoseEstimate`] — `camera_from_plan` (plan frame → that frame's camera, metres, OpenCV
 //! camera axes), how it was obtained, and its fit quality (tracked points, inliers, reprojection
@@ -47,7 +47,7 @@ use crate::geometry::camera::Camera;
 use crate::geometry::ground_pose::BoundingBox;
 use crate::geometry::homography::{find_homography_ransac, HomographyRansacConfig};
 use crate::geometry::lm::LmConfig;
-use crate::geometry::plan_frame::PlanFrame;
+use crate::geometry::plan_frame::GroundPlane;
 use crate::geometry::ransac::RansacConfig;
 
 use self::decompose::{ground_homography, pose_from_ground_homography, refine_pose, reprojection_rms};
@@ -160,10 +160,10 @@ pub struct CameraPoseEstimate {
 }
 
 impl CameraPoseEstimate {
-    /// The frame's camera as a [`PlanFrame`] (ground fits and ray casts for this frame).
-    pub fn plan_frame(&self) -> PlanFrame {
+    /// The frame's camera as a [`GroundPlane`] (ground fits and ray casts for this frame).
+    pub fn plan_frame(&self) -> GroundPlane {
         let plan_from_camera = self.camera_from_plan.inverse();
-        PlanFrame { camera_from_plan: self.camera_from_plan, plan_from_camera, height_m: plan_from_camera.translation.vector.z }
+        GroundPlane { camera_from_plan: self.camera_from_plan, plan_from_camera, height_m: plan_from_camera.translation.vector.z }
     }
 
     /// The optical centre in the plan frame, m.
@@ -192,7 +192,7 @@ struct Keyframe {
 pub struct CameraMotionEstimator {
     camera: Camera,
     k: Matrix3<f64>,
-    first: PlanFrame,
+    first: GroundPlane,
     cfg: CameraMotionConfig,
     tracker: LkTracker,
     keyframe: Option<Keyframe>,
@@ -206,7 +206,7 @@ pub struct CameraMotionEstimator {
 
 impl CameraMotionEstimator {
     /// An estimator for a video whose first frame is seen by `camera` mounted as `first`.
-    pub fn new(camera: &Camera, first: &PlanFrame, cfg: CameraMotionConfig) -> Self {
+    pub fn new(camera: &Camera, first: &GroundPlane, cfg: CameraMotionConfig) -> Self {
         Self {
             camera: *camera,
             k: camera.k_matrix(),

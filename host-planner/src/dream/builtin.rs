@@ -37,7 +37,7 @@ use image::RgbImage;
 
 use super::{cosmos_input_transform, Dream, DreamError, DreamRequest, Dreamer};
 use crate::geometry::camera::ResizeCrop;
-use crate::geometry::{Camera, PlanFrame};
+use crate::geometry::{Camera, GroundPlane};
 use crate::offline::motion::timing::{plan_motion, MotionConfig};
 use crate::offline::motion::PlannerConfig;
 use shared_types::geometry::wrap_angle_rad as wrap;
@@ -429,7 +429,7 @@ impl Dreamer for BuiltinDreamer {
         let transform = cosmos_input_transform(header.width, header.height, cfg.width, cfg.height)?;
         let frame0 = resample(&captured, &transform);
         let camera = Camera::from_config(req.camera).after(&transform);
-        let plan_frame = PlanFrame::from_config(req.camera).map_err(|e| DreamError::Config { field: "camera mount".into(), reason: e.to_string() })?;
+        let plan_frame = GroundPlane::from_config(req.camera).map_err(|e| DreamError::Config { field: "camera mount".into(), reason: e.to_string() })?;
 
         // The robot, from the task's grounding.
         let robot_g = req

@@ -1,7 +1,7 @@
 //! The ground-constrained robot pose: `(x, y, yaw)` of a box-shaped robot standing on the ground
 //! of the plan frame, such that the image bounding box of its 3-D body box matches a detection.
 //!
-//! In: the first camera ([`Camera`], pixels) and its [`PlanFrame`], the robot's body box (metres,
+//! In: the first camera ([`Camera`], pixels) and its [`GroundPlane`], the robot's body box (metres,
 //! robot frame x forward, y left, z up; bottom `base_height_m` above the ground) and a detection
 //! box (pixels). Out: [`GroundPose`] in the plan frame (m, rad; yaw from plan +x towards +y) with a
 //! 3×3 covariance for the filter.
@@ -10,7 +10,7 @@
 //! (pixels, divided by the detector's σ), from several yaw starts; an optional yaw prior (e.g. the
 //! direction of motion) adds a residual `wrap(yaw − prior)/σ_prior`. The shape is the robot's
 //! convex outline when its robot file gives one (the hull of its meshes, `body.outline_m`), else
-//! the body box, or for a robot with a ground [`Footprint`] (a quadruped's feet) the hull of the
+//! the body box, or for a robot with a ground [`ContactRect`] (a quadruped's feet) the hull of the
 //! box's top face and the footprint ([`BodyBox`] says why). The body box is symmetric
 //! under `yaw + π` (up to a footprint offset), so without a prior its yaw is reported in
 //! `[−π/2, π/2)`; an outline need not be, so its starts cover the whole circle and its yaw is
@@ -27,7 +27,7 @@ use nalgebra::{DMatrix, Isometry3, Matrix2, Matrix3, Point2, Point3, SVector, Ve
 use super::camera::Camera;
 use super::ippe::{solve_ippe, IppeError};
 use super::lm::{minimize, LeastSquares, LmConfig};
-use super::plan_frame::{PlanFrame, PlanFrameError};
+use super::plan_frame::{GroundPlane, PlanFrameError};
 
 /// Errors of the ground fit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -62,7 +62,7 @@ pub enum GroundPoseError {
     },
     /// The box's bottom-centre ray does not reach the ground (no initial position).
     #[error(transparent)]
-    PlanFrame(#[from] PlanFrameError),
+    GroundPlane(#[from] PlanFrameError),
     /// The IPPE baseline failed.
     #[error(transparent)]
     Ippe(#[from] IppeError),
@@ -94,7 +94,7 @@ impl BoundingBox {
 /// The rectangle on the ground spanned by a robot's ground contacts (a legged robot's feet),
 /// robot frame, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Footprint {
+pub struct ContactRect {
     /// Along robot x, m.
     pub length_m: f64,
     /// Along robot y, m.
@@ -104,7 +104,7 @@ pub struct Footprint {
 }
 
 /// The robot's visible shape, metres: its convex outline when the robot file gives one, else its
-/// body box, or — with a [`Footprint`] — the hull of the box's top face and the footprint on the
+/// body box, or — with a [`ContactRect`] — the hull of the box's top face and the footprint on the
 /// ground.
 ///
 /// Why an outline: a detector's box is the image box of what the robot looks like, and for a
@@ -134,7 +134,7 @@ pub struct BodyBox {
     /// Bottom above the ground, m.
     pub base_height_m: f64,
     /// The ground contacts' rectangle (`None`: the box's bottom face is the lower outline).
-    pub footprint: Option<Footprint>,
+    pub footprint: Option<ContactRect>,
     /// The convex outline's points in the robot frame (x forward, y left, z up from the ground,
     /// origin under the box's centre); when given, it is the shape and the box and footprint
     /// only size the search.
@@ -148,7 +148,7 @@ impl From<&hw_config::robot::Body> for BodyBox {
             width_m: b.width_m,
             height_m: b.height_m,
             base_height_m: b.base_height_m,
-            footprint: b.footprint().map(|(length_m, width_m, offset_x_m)| Footprint { length_m, width_m, offset_x_m }),
+            footprint: b.footprint().map(|(length_m, width_m, offset_x_m)| ContactRect { length_m, width_m, offset_x_m }),
             outline: b.outline_m.as_ref().map(|o| o.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect()),
         }
     }
@@ -207,7 +207,7 @@ impl BodyBox {
     }
 
     /// The image bounding box of the body at `pose` (`None` if a point is behind the camera).
-    pub fn image_box(&self, camera: &Camera, plan: &PlanFrame, pose: &GroundPose) -> Option<BoundingBox> {
+    pub fn image_box(&self, camera: &Camera, plan: &GroundPlane, pose: &GroundPose) -> Option<BoundingBox> {
         let x = SVector::<f64, 3>::new(pose.x_m, pose.y_m, pose.yaw_rad);
         let ([u_min_px, v_min_px, u_max_px, v_max_px], _) = ShapeProjector::new(camera, plan, self).image_box(&x)?;
         Some(BoundingBox { u_min_px, v_min_px, u_max_px, v_max_px })
@@ -280,7 +280,7 @@ pub use shared_types::geometry::wrap_angle_rad as wrap_angle;
 /// Fits the ground pose of a robot with body `body` to the detection `detection`.
 pub fn fit_ground_pose(
     camera: &Camera,
-    plan: &PlanFrame,
+    plan: &GroundPlane,
     body: &BodyBox,
     detection: &BoundingBox,
     cfg: &GroundFitConfig,
@@ -349,7 +349,7 @@ struct ShapeProjector<'a> {
 }
 
 impl<'a> ShapeProjector<'a> {
-    fn new(camera: &'a Camera, plan: &PlanFrame, body: &'a BodyBox) -> Self {
+    fn new(camera: &'a Camera, plan: &GroundPlane, body: &'a BodyBox) -> Self {
         let iso = &plan.camera_from_plan;
         Self { camera, points: body.shape_points(), rotation: iso.rotation.to_rotation_matrix().into_inner(), translation: iso.translation.vector }
     }
@@ -405,7 +405,7 @@ pub(crate) struct EdgeProblem<'a> {
 
 impl<'a> EdgeProblem<'a> {
     /// The problem for `detection`, with per-edge σ `sigmas_px` (left, top, right, bottom).
-    pub(crate) fn new(camera: &'a Camera, plan: &PlanFrame, body: &'a BodyBox, detection: &BoundingBox, sigmas_px: [f64; 4], prior: Option<YawPrior>) -> Self {
+    pub(crate) fn new(camera: &'a Camera, plan: &GroundPlane, body: &'a BodyBox, detection: &BoundingBox, sigmas_px: [f64; 4], prior: Option<YawPrior>) -> Self {
         Self {
             shape: ShapeProjector::new(camera, plan, body),
             target: detection.as_array(),
@@ -505,7 +505,7 @@ fn covariance_from_information(info: &Matrix3<f64>) -> (Matrix3<f64>, bool) {
 /// and dropped onto the ground. Returns `(x_m, y_m)` and the `camera_from_rectangle` pose.
 pub fn ippe_bbox_position(
     camera: &Camera,
-    plan: &PlanFrame,
+    plan: &GroundPlane,
     body: &BodyBox,
     rect_width_m: f64,
     detection: &BoundingBox,
@@ -531,9 +531,9 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    fn setup() -> (Camera, PlanFrame, BodyBox) {
+    fn setup() -> (Camera, GroundPlane, BodyBox) {
         let cam = Camera::pinhole(1280, 704, 1005.0, 1005.0, 640.0, 352.0);
-        let plan = PlanFrame::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
+        let plan = GroundPlane::from_mount(1.6, 35f64.to_radians(), 0.0).unwrap();
         (cam, plan, BodyBox::cuboid(0.6, 0.45, 0.3, 0.05))
     }
 
@@ -564,7 +564,7 @@ mod tests {
     fn footprint_shape_is_fitted_exactly_and_a_box_model_is_biased() {
         let (cam, plan, _) = setup();
         // An A1-like quadruped: feet inside the envelope, footprint ahead of the box centre.
-        let legged = BodyBox { footprint: Some(Footprint { length_m: 0.37, width_m: 0.26, offset_x_m: 0.04 }), ..BodyBox::cuboid(0.57, 0.30, 0.37, 0.0) };
+        let legged = BodyBox { footprint: Some(ContactRect { length_m: 0.37, width_m: 0.26, offset_x_m: 0.04 }), ..BodyBox::cuboid(0.57, 0.30, 0.37, 0.0) };
         let as_box = BodyBox { footprint: None, ..legged.clone() };
         let truth = GroundPose { x_m: 2.2, y_m: -0.2, yaw_rad: 0.3 };
         let bbox = legged.image_box(&cam, &plan, &truth).unwrap();
@@ -703,8 +703,8 @@ mod tests {
         assert!(matches!(fit_ground_pose(&cam, &plan, &body, &bad, &GroundFitConfig::default()), Err(GroundPoseError::InvalidBox { .. })));
         let sky = BoundingBox { u_min_px: 600.0, v_min_px: 0.0, u_max_px: 700.0, v_max_px: 10.0 };
         assert!(matches!(
-            fit_ground_pose(&cam, &PlanFrame::from_mount(1.6, 0.05, 0.0).unwrap(), &body, &sky, &GroundFitConfig::default()),
-            Err(GroundPoseError::PlanFrame(PlanFrameError::RayMissesPlane { .. }))
+            fit_ground_pose(&cam, &GroundPlane::from_mount(1.6, 0.05, 0.0).unwrap(), &body, &sky, &GroundFitConfig::default()),
+            Err(GroundPoseError::GroundPlane(PlanFrameError::RayMissesPlane { .. }))
         ));
         let flat = BodyBox { height_m: 0.0, ..body.clone() };
         let ok = body.image_box(&cam, &plan, &GroundPose { x_m: 3.0, y_m: 0.0, yaw_rad: 0.0 }).unwrap();

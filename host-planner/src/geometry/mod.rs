@@ -29,5 +29,5 @@ pub use camera::{Camera, CameraError, Distortion, ResizeCrop};
 pub use ground_pose::{fit_ground_pose, BodyBox, BoundingBox, GroundFit, GroundFitConfig, GroundPose, GroundPoseError, YawPrior};
 pub use homography::{find_homography_ransac, homography_dlt, HomographyError, HomographyEstimator, HomographyFit};
 pub use ippe::{solve_ippe, solve_ippe_ransac, solve_ippe_square, IppeCandidates, IppeError, PlanarPose};
-pub use plan_frame::{PlanFrame, PlanFrameError};
+pub use plan_frame::{GroundPlane, PlanFrameError};
 pub use ransac::{Estimator, Ransac, RansacConfig, RansacError, RansacOutcome};

@@ -46,7 +46,7 @@ pub enum PlanFrameError {
 
 /// The rigid transform between the first camera and the plan frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlanFrame {
+pub struct GroundPlane {
     /// Maps plan-frame points (m) to camera-frame points (m).
     pub camera_from_plan: Isometry3<f64>,
     /// Maps camera-frame points (m) to plan-frame points (m); the inverse of `camera_from_plan`.
@@ -55,7 +55,7 @@ pub struct PlanFrame {
     pub height_m: f64,
 }
 
-impl PlanFrame {
+impl GroundPlane {
     /// From a mount: optical centre `height_m` above the ground, `pitch_rad` below horizontal,
     /// `roll_rad` about the optical axis (conventions in the module doc).
     pub fn from_mount(height_m: f64, pitch_rad: f64, roll_rad: f64) -> Result<Self, PlanFrameError> {
@@ -125,7 +125,7 @@ mod tests {
 
     #[test]
     fn axes_follow_the_design_definition() {
-        let pf = PlanFrame::from_mount(1.6, 30f64.to_radians(), 0.0).unwrap();
+        let pf = GroundPlane::from_mount(1.6, 30f64.to_radians(), 0.0).unwrap();
         // Camera centre directly above the origin.
         let c = pf.plan_from_camera * Point3::origin();
         assert!((c - Point3::new(0.0, 0.0, 1.6)).norm() < 1e-12);
@@ -145,7 +145,7 @@ mod tests {
 
     #[test]
     fn roll_keeps_optical_axis_and_turns_image_x_down() {
-        let pf = PlanFrame::from_mount(2.0, 0.4, 0.2).unwrap();
+        let pf = GroundPlane::from_mount(2.0, 0.4, 0.2).unwrap();
         let z = pf.plan_from_camera.rotation * Vector3::z();
         assert!((z - Vector3::new(0.4f64.cos(), 0.0, -0.4f64.sin())).norm() < 1e-12);
         // Positive roll: the camera's x axis tilts towards the ground.
@@ -157,7 +157,7 @@ mod tests {
     fn ground_round_trip_is_exact() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for _ in 0..50 {
-            let pf = PlanFrame::from_mount(rng.random_range(0.5..3.0), rng.random_range(0.2..1.4), rng.random_range(-0.3..0.3)).unwrap();
+            let pf = GroundPlane::from_mount(rng.random_range(0.5..3.0), rng.random_range(0.2..1.4), rng.random_range(-0.3..0.3)).unwrap();
             for _ in 0..20 {
                 let g = Point3::new(rng.random_range(1.0..6.0), rng.random_range(-1.0..1.0), 0.0);
                 let Ok(px) = pf.pixel_from_plan(&cam(), &g) else { continue };
@@ -174,9 +174,9 @@ mod tests {
 
     #[test]
     fn rays_above_the_horizon_miss() {
-        let pf = PlanFrame::from_mount(1.6, 0.1, 0.0).unwrap();
+        let pf = GroundPlane::from_mount(1.6, 0.1, 0.0).unwrap();
         let r = pf.ground_from_pixel(&Camera::pinhole(1280, 704, 1000.0, 1000.0, 640.0, 352.0), &Point2::new(640.0, 0.0));
         assert!(matches!(r, Err(PlanFrameError::RayMissesPlane { v_px: 0.0, .. })), "{r:?}");
-        assert_eq!(PlanFrame::from_mount(0.0, 0.1, 0.0), Err(PlanFrameError::InvalidHeight { height_m: 0.0 }));
+        assert_eq!(GroundPlane::from_mount(0.0, 0.1, 0.0), Err(PlanFrameError::InvalidHeight { height_m: 0.0 }));
     }
 }

@@ -16,10 +16,10 @@ pub mod scene;
 use hw_config::RobotConfig;
 
 use crate::geometry::ground_pose::{BodyBox, GroundPose};
-use crate::geometry::{Camera, PlanFrame};
+use crate::geometry::{Camera, GroundPlane};
 
 /// The body box's image box at a ground pose (its 8 corners projected), px.
-pub fn body_box_px(camera: &Camera, plan: &PlanFrame, robot: &RobotConfig, x_m: f64, y_m: f64, yaw_rad: f64) -> Option<[f64; 4]> {
+pub fn body_box_px(camera: &Camera, plan: &GroundPlane, robot: &RobotConfig, x_m: f64, y_m: f64, yaw_rad: f64) -> Option<[f64; 4]> {
     // The same visible-shape model as the extraction's ground fit (with the robot file's ground
     // footprint, if any), so a dream's robot is drawn the way the extraction measures it.
     let b = BodyBox::from(&robot.body).image_box(camera, plan, &GroundPose { x_m, y_m, yaw_rad })?;

@@ -33,7 +33,7 @@ pub mod route;
 use std::path::{Path, PathBuf};
 
 use crate::detect::{BoxXyxy, DetectError, DetectorConfig};
-use crate::path::PathError;
+use crate::plan_build::PathError;
 use crate::geometry::ground_pose::BoundingBox;
 use crate::report::ReportError;
 use crate::trajectory::TrajectoryError;

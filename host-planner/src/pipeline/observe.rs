@@ -17,7 +17,7 @@ use crate::detect::track::classes_for_kind;
 use crate::detect::{Detection, Detector};
 use crate::geometry::camera::Camera;
 use crate::geometry::ground_pose::{BodyBox, BoundingBox};
-use crate::geometry::plan_frame::PlanFrame;
+use crate::geometry::plan_frame::GroundPlane;
 use crate::video::{self, VideoInfo};
 
 /// Detections below this score are not masked out of the camera-motion features.
@@ -30,7 +30,7 @@ pub struct Inputs {
     /// The camera of the video's frames.
     pub camera: Camera,
     /// The plan frame: the ground under the first frame's camera.
-    pub first: PlanFrame,
+    pub first: GroundPlane,
     /// The robot's body box.
     pub body: BodyBox,
     /// The detector classes of the robot file's kind.
@@ -54,7 +54,7 @@ impl Inputs {
             });
         }
         let camera = Camera::from_config(req.camera);
-        let first = PlanFrame::from_config(req.camera).map_err(|e| PipelineError::BadFile { path: req.camera_file.to_path_buf(), line: 0, message: e.to_string() })?;
+        let first = GroundPlane::from_config(req.camera).map_err(|e| PipelineError::BadFile { path: req.camera_file.to_path_buf(), line: 0, message: e.to_string() })?;
         let body = BodyBox::from(&req.robot.body);
         let classes: Vec<String> = classes_for_kind(req.robot.kind).iter().map(|s| s.to_string()).collect();
         let truth = match req.ground_truth {

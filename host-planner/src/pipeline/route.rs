@@ -1,5 +1,5 @@
 //! Stage 3 of the extraction, the plan: the robot's ground trajectory becomes a resampled,
-//! smoothed path with a speed profile within the robot's limits ([`crate::path`]), and the path
+//! smoothed path with a speed profile within the robot's limits ([`crate::plan_build`]), and the path
 //! the wire [`Plan`] (millimetres, plan frame) with the plan's id, robot and goal tolerance.
 //!
 //! In: the [`Trajectory`] (plan frame, m), the robot file's limits, the speed cap the request
@@ -11,7 +11,7 @@ use shared_types::planner_to_robot::Plan;
 
 use super::extract::ExtractRequest;
 use super::PipelineError;
-use crate::path::{build_path, PathSettings, PlanMeta, PlannedPath, SpeedLimits};
+use crate::plan_build::{build_path, PathSettings, PlanMeta, PlannedPath, SpeedLimits};
 use crate::trajectory::Trajectory;
 
 /// What stage 3 built.

@@ -36,7 +36,7 @@ use image::RgbImage;
 use super::{GroundedObject, ObjectRole, Provenance, RefineError, RefineRequest, RefinedTask, Refiner, SceneObject, TurnDirection};
 use crate::detect::track::classes_for_kind;
 use crate::detect::{DetectError, Detector, DetectorConfig};
-use crate::geometry::{Camera, PlanFrame};
+use crate::geometry::{Camera, GroundPlane};
 use crate::geometry::ground_pose::{fit_ground_pose, BodyBox, BoundingBox, GroundFitConfig, YawPrior};
 use crate::offline::body_box_px;
 use crate::offline::scene::{find_objects, ColourName, GroundObject, SegmentConfig, ShapeName};
@@ -394,7 +394,7 @@ fn detector_unavailable(e: &DetectError) -> bool {
     )
 }
 
-fn fallback_fix(pose: &KnownRobotPose, camera: &Camera, plan: &PlanFrame, robot: &RobotConfig, why: &str) -> Result<RobotFix, RefineError> {
+fn fallback_fix(pose: &KnownRobotPose, camera: &Camera, plan: &GroundPlane, robot: &RobotConfig, why: &str) -> Result<RobotFix, RefineError> {
     let bbox_px = body_box_px(camera, plan, robot, pose.x_m, pose.y_m, pose.yaw_rad).ok_or_else(|| RefineError::Backend {
         backend: "builtin".into(),
         message: format!("the known robot pose from {} is not in front of the camera", pose.source),
@@ -411,7 +411,7 @@ fn fallback_fix(pose: &KnownRobotPose, camera: &Camera, plan: &PlanFrame, robot:
     })
 }
 
-fn locate_robot(cfg: &BuiltinRefinerConfig, scene_path: &std::path::Path, img: &RgbImage, camera: &Camera, plan: &PlanFrame, robot: &RobotConfig) -> Result<RobotFix, RefineError> {
+fn locate_robot(cfg: &BuiltinRefinerConfig, scene_path: &std::path::Path, img: &RgbImage, camera: &Camera, plan: &GroundPlane, robot: &RobotConfig) -> Result<RobotFix, RefineError> {
     // The explicit fallback, else the scene's metadata beside the image (if allowed and there).
     let metadata = scene_path.parent().map(|d| d.join("scene.json")).filter(|p| p.is_file());
     let fallback = cfg.robot_fallback.clone().or_else(|| {
@@ -544,7 +544,7 @@ impl Refiner for BuiltinRefiner {
             )));
         }
         let camera = Camera::from_config(req.camera);
-        let plan = PlanFrame::from_config(req.camera)
+        let plan = GroundPlane::from_config(req.camera)
             .map_err(|e| RefineError::Config { field: "camera mount".into(), reason: e.to_string() })?;
         let parsed = parse_command(req.command);
 
@@ -751,7 +751,7 @@ impl Refiner for BuiltinRefiner {
 /// Raise a default speed (never an asked one) until the built-in dreamer's motion fits in a
 /// Cosmos-length dream (93 frames at 16 fps), within 90 % of the robot's speed limit; the prompt
 /// is rewritten with the new speed.
-fn fit_speed_to_dream(task: &mut RefinedTask, objects: &[GroundObject], camera: &Camera, plan: &PlanFrame, robot: &RobotConfig, start: [f64; 2], yaw0: f64) {
+fn fit_speed_to_dream(task: &mut RefinedTask, objects: &[GroundObject], camera: &Camera, plan: &GroundPlane, robot: &RobotConfig, start: [f64; 2], yaw0: f64) {
     let cfg = crate::offline::motion::timing::MotionConfig::default();
     let cap = robot.limits.max_linear_m_s * cfg.limit_fraction;
     let Some(old) = task.speed_m_s else { return };

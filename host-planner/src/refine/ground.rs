@@ -14,7 +14,7 @@
 use nalgebra::Point2;
 
 use super::{RefinedTask, SceneObject};
-use crate::geometry::{Camera, PlanFrame};
+use crate::geometry::{Camera, GroundPlane};
 
 /// The pixel of `o` that touches the floor, in scene pixels.
 fn floor_pixel(o: &SceneObject) -> Option<[f64; 2]> {
@@ -33,7 +33,7 @@ pub fn fill_ground(task: &mut RefinedTask, camera: &hw_config::CameraConfig, sce
     if sw <= 0.0 || sh <= 0.0 || ((cw / sw) - (ch / sh)).abs() > 0.01 * (cw / sw) {
         return 0;
     }
-    let Ok(frame) = PlanFrame::from_config(camera) else { return 0 };
+    let Ok(frame) = GroundPlane::from_config(camera) else { return 0 };
     let cam = Camera::from_config(camera);
     let scale = cw / sw;
     let mut filled = 0;
@@ -88,7 +88,7 @@ mod tests {
     #[test]
     fn a_projected_ground_point_comes_back() {
         let cfg = camera();
-        let frame = PlanFrame::from_config(&cfg).unwrap();
+        let frame = GroundPlane::from_config(&cfg).unwrap();
         let cam = Camera::from_config(&cfg);
         let px = frame.pixel_from_ground(&cam, 3.0, 0.5).unwrap();
         let mut o = SceneObject::labelled("blue box");

@@ -294,7 +294,7 @@ fn measure(
 /// position and its covariance (the fit's own where the weighted problem is degenerate).
 fn refine_weighted(
     camera: &Camera,
-    plan: &crate::geometry::plan_frame::PlanFrame,
+    plan: &crate::geometry::plan_frame::GroundPlane,
     body: &BodyBox,
     b: &BoundingBox,
     fc: &GroundFitConfig,

@@ -2,7 +2,7 @@
 //! motion the built-in dreamer (`dream::builtin`) renders.
 //!
 //! In: the start pose and a goal point in the **plan frame** (m, rad), obstacle footprints
-//! ([`crate::offline::scene::Footprint`]) each with its clearance, the robot's half width, and a test for
+//! ([`crate::offline::scene::ObstacleShape`]) each with its clearance, the robot's half width, and a test for
 //! the ground points the camera sees. Out: a smoothed polyline ([`plan`]) and a trajectory of
 //! timed poses ([`time_parametrize`]; s, m, rad).
 //!
@@ -25,14 +25,14 @@ use std::collections::BinaryHeap;
 use hw_config::robot::Limits;
 
 use crate::geometry::polyline;
-use crate::offline::scene::Footprint;
+use crate::offline::scene::ObstacleShape;
 use shared_types::geometry::wrap_angle_rad as wrap;
 
 /// An obstacle for the planner.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Obstacle {
     /// Its footprint on the ground.
-    pub footprint: Footprint,
+    pub footprint: ObstacleShape,
     /// Required gap between the robot's side and the obstacle, m.
     pub clearance_m: f64,
     /// For messages.
@@ -518,7 +518,7 @@ mod tests {
 
     #[test]
     fn goes_around_a_disc_with_clearance_and_prefers_the_asked_side() {
-        let obstacles = [Obstacle { footprint: Footprint::Disc { centre: [2.0, 0.0], radius_m: 0.3 }, clearance_m: 0.1, label: "disc".into() }];
+        let obstacles = [Obstacle { footprint: ObstacleShape::Disc { centre: [2.0, 0.0], radius_m: 0.3 }, clearance_m: 0.1, label: "disc".into() }];
         let all = |_: [f64; 2]| true;
         for side in [1.0, -1.0] {
             let req = PlanRequest { start: [0.0, 0.0], goal: [4.0, 0.0], obstacles: &obstacles, half_width_m: 0.2, side, in_bounds: &all };
@@ -546,7 +546,7 @@ mod tests {
     fn takes_a_narrow_gap_rather_than_a_long_way_round_that_keeps_the_search_margin() {
         // Two walls leave a 0.1 m corridor for the robot's centre: open with the exact
         // inflation, closed by the search margin, whose way round the walls is 1.6x as long.
-        let wall = |y: f64| Obstacle { footprint: Footprint::Rect { centre: [2.0, y], half_depth_m: 0.1, half_width_m: 1.0, yaw_rad: 0.0 }, clearance_m: 0.0, label: "wall".into() };
+        let wall = |y: f64| Obstacle { footprint: ObstacleShape::Rect { centre: [2.0, y], half_depth_m: 0.1, half_width_m: 1.0, yaw_rad: 0.0 }, clearance_m: 0.0, label: "wall".into() };
         let obstacles = [wall(1.25), wall(-1.25)];
         let all = |_: [f64; 2]| true;
         let req = PlanRequest { start: [0.0, 0.0], goal: [4.0, 0.0], obstacles: &obstacles, half_width_m: 0.2, side: 0.0, in_bounds: &all };
@@ -558,7 +558,7 @@ mod tests {
 
     #[test]
     fn blocked_goals_and_walls_are_reported() {
-        let obstacles = [Obstacle { footprint: Footprint::Rect { centre: [2.0, 0.0], half_depth_m: 0.1, half_width_m: 5.0, yaw_rad: 0.0 }, clearance_m: 0.0, label: "wall".into() }];
+        let obstacles = [Obstacle { footprint: ObstacleShape::Rect { centre: [2.0, 0.0], half_depth_m: 0.1, half_width_m: 5.0, yaw_rad: 0.0 }, clearance_m: 0.0, label: "wall".into() }];
         let all = |_: [f64; 2]| true;
         let req = PlanRequest { start: [0.0, 0.0], goal: [4.0, 0.0], obstacles: &obstacles, half_width_m: 0.2, side: 0.0, in_bounds: &all };
         assert!(matches!(plan(&req, &PlannerConfig { margin_m: 0.5, ..PlannerConfig::default() }), Err(PlanError::NoPath { .. })));

@@ -12,9 +12,9 @@
 
 
 use super::{plan, point_free, time_parametrize, Obstacle, PlanError, PlanRequest, PlannerConfig, TimedPose};
-use crate::geometry::{Camera, PlanFrame};
+use crate::geometry::{Camera, GroundPlane};
 use crate::refine::{RefinedTask, TurnDirection};
-use crate::offline::scene::{Footprint, GroundObject};
+use crate::offline::scene::{ObstacleShape, GroundObject};
 
 /// Video length and limit margin of a motion.
 #[derive(Debug, Clone, PartialEq)]
@@ -72,7 +72,7 @@ pub struct DreamMotion {
 
 
 /// Find the target's footprint among the segmented objects (nearest to its ground position).
-fn target_footprint(task: &RefinedTask, objects: &[GroundObject], camera: &Camera, plan_frame: &PlanFrame) -> Option<(Footprint, Option<usize>)> {
+fn target_footprint(task: &RefinedTask, objects: &[GroundObject], camera: &Camera, plan_frame: &GroundPlane) -> Option<(ObstacleShape, Option<usize>)> {
     let t = task.target.as_ref()?;
     let ground = t.ground_m.or_else(|| {
         let p = t.image_px?;
@@ -85,7 +85,7 @@ fn target_footprint(task: &RefinedTask, objects: &[GroundObject], camera: &Camer
         .min_by(|a, b| a.1.total_cmp(&b.1));
     match nearest {
         Some((i, d)) if d < 0.25 => Some((objects[i].footprint, Some(i))),
-        _ => Some((Footprint::Disc { centre: ground, radius_m: 0.15 }, None)),
+        _ => Some((ObstacleShape::Disc { centre: ground, radius_m: 0.15 }, None)),
     }
 }
 
@@ -96,7 +96,7 @@ pub fn plan_motion(
     task: &RefinedTask,
     objects: &[GroundObject],
     frame_camera: &Camera,
-    plan_frame: &PlanFrame,
+    plan_frame: &GroundPlane,
     robot: &hw_config::RobotConfig,
     start: [f64; 2],
     start_yaw: f64,

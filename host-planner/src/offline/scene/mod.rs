@@ -2,7 +2,7 @@
 //! image and the objects it finds, placed on the ground.
 //!
 //! In: an RGB image (8-bit, row-major, top-left origin) of the captured scene, the camera that
-//! took it ([`Camera`] + [`PlanFrame`] from the camera file) and regions to leave out (the
+//! took it ([`Camera`] + [`GroundPlane`] from the camera file) and regions to leave out (the
 //! robot's box). Out: [`Blob`]s (pixel regions of one saturated colour, [`segment`]) and
 //! [`GroundObject`]s ([`ground_objects`]): colour, shape (`box` / `cylinder`), the box in image
 //! pixels, and the footprint on the ground in the **plan frame** (m; the README's "Frames and units").
@@ -20,7 +20,7 @@
 //!   [`BOX_MIN_FLAT_FRACTION`] means box). Boxes turned by more than about 30° towards the
 //!   camera therefore read as cylinders.
 //! * **Ground placement** — the lowest outline point touches the floor (the front of the object);
-//!   its ray meets the ground plane ([`PlanFrame::ground_from_pixel`]). A box's front edge (its
+//!   its ray meets the ground plane ([`GroundPlane::ground_from_pixel`]). A box's front edge (its
 //!   longer bottom segment) gives its width and orientation, a cylinder's silhouette width its
 //!   diameter; the footprint is assumed square (boxes) or round (cylinders), so the centre lies
 //!   half a width behind the front. The height is the one that puts the back-top edge on the
@@ -32,7 +32,7 @@
 use image::RgbImage;
 use nalgebra::{Point2, Point3, Vector2};
 
-use crate::geometry::{Camera, PlanFrame, PlanFrameError};
+use crate::geometry::{Camera, GroundPlane, PlanFrameError};
 
 /// A colour name the segmentation assigns (hue sectors in degrees, see [`ColourName::from_hue_deg`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -381,7 +381,7 @@ impl Blob {
 
 /// An object's footprint on the ground, plan frame, m.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Footprint {
+pub enum ObstacleShape {
     /// A disc (cylinders).
     Disc {
         /// Centre, m.
@@ -402,7 +402,7 @@ pub enum Footprint {
     },
 }
 
-impl Footprint {
+impl ObstacleShape {
     /// Centre, m.
     pub fn centre(&self) -> [f64; 2] {
         match *self {
@@ -449,7 +449,7 @@ pub struct GroundObject {
     /// The footprint centre's projection into the image, px.
     pub image_px: [f64; 2],
     /// The footprint on the ground.
-    pub footprint: Footprint,
+    pub footprint: ObstacleShape,
     /// Estimated height, m.
     pub height_m: f64,
     /// The blob it came from.
@@ -471,13 +471,13 @@ pub enum SceneError {
     },
 }
 
-fn ground(camera: &Camera, plan: &PlanFrame, x: f64, y: f64) -> Result<[f64; 2], PlanFrameError> {
+fn ground(camera: &Camera, plan: &GroundPlane, x: f64, y: f64) -> Result<[f64; 2], PlanFrameError> {
     let g = plan.ground_from_pixel(camera, &Point2::new(x, y))?;
     Ok([g.x, g.y])
 }
 
 /// Place one blob on the ground.
-pub fn ground_object(blob: &Blob, camera: &Camera, plan: &PlanFrame) -> Result<GroundObject, SceneError> {
+pub fn ground_object(blob: &Blob, camera: &Camera, plan: &GroundPlane) -> Result<GroundObject, SceneError> {
     let shape = blob.shape();
     let label = format!("{} {}", blob.colour.as_str(), shape.as_str());
     let err = |source| SceneError::OffGround { label: label.clone(), bbox_px: blob.bbox_px, source };
@@ -520,13 +520,13 @@ pub fn ground_object(blob: &Blob, camera: &Camera, plan: &PlanFrame) -> Result<G
     let half = width_m / 2.0;
     let centre = [front_mid[0] + front_dir.x * half, front_mid[1] + front_dir.y * half];
     let footprint = match shape {
-        ShapeName::Box => Footprint::Rect {
+        ShapeName::Box => ObstacleShape::Rect {
             centre,
             half_depth_m: half,
             half_width_m: half,
             yaw_rad: front_dir.y.atan2(front_dir.x),
         },
-        ShapeName::Cylinder => Footprint::Disc { centre, radius_m: half },
+        ShapeName::Cylinder => ObstacleShape::Disc { centre, radius_m: half },
     };
     // Height: the back-top edge at `centre + half · dir` projects onto the blob's top row.
     let back = Point3::new(centre[0] + front_dir.x * half, centre[1] + front_dir.y * half, 0.0);
@@ -558,12 +558,12 @@ pub fn ground_object(blob: &Blob, camera: &Camera, plan: &PlanFrame) -> Result<G
 }
 
 /// Place every blob on the ground (objects above the horizon are skipped).
-pub fn ground_objects(blobs: &[Blob], camera: &Camera, plan: &PlanFrame) -> Vec<GroundObject> {
+pub fn ground_objects(blobs: &[Blob], camera: &Camera, plan: &GroundPlane) -> Vec<GroundObject> {
     blobs.iter().filter_map(|b| ground_object(b, camera, plan).ok()).collect()
 }
 
 /// Segment `img` and place what it finds on the ground.
-pub fn find_objects(img: &RgbImage, camera: &Camera, plan: &PlanFrame, cfg: &SegmentConfig) -> Vec<GroundObject> {
+pub fn find_objects(img: &RgbImage, camera: &Camera, plan: &GroundPlane, cfg: &SegmentConfig) -> Vec<GroundObject> {
     ground_objects(&segment(img, cfg), camera, plan)
 }
 
@@ -612,9 +612,9 @@ mod tests {
 
     #[test]
     fn footprint_distances() {
-        let d = Footprint::Disc { centre: [1.0, 0.0], radius_m: 0.5 };
+        let d = ObstacleShape::Disc { centre: [1.0, 0.0], radius_m: 0.5 };
         assert!((d.distance([3.0, 0.0]) - 1.5).abs() < 1e-12);
-        let r = Footprint::Rect { centre: [0.0, 0.0], half_depth_m: 1.0, half_width_m: 0.5, yaw_rad: std::f64::consts::FRAC_PI_2 };
+        let r = ObstacleShape::Rect { centre: [0.0, 0.0], half_depth_m: 1.0, half_width_m: 0.5, yaw_rad: std::f64::consts::FRAC_PI_2 };
         assert!((r.distance([0.0, 2.0]) - 1.0).abs() < 1e-12);
         assert!((r.distance([1.5, 0.0]) - 1.0).abs() < 1e-12);
         assert!((r.distance([0.0, 0.0]) + 0.5).abs() < 1e-12);

@@ -136,7 +136,7 @@ pub enum PathError {
 
 /// A waypoint with its speed.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PathPoint {
+pub struct PlannedPoint {
     /// x in the plan frame, m.
     pub x_m: f64,
     /// y in the plan frame, m.
@@ -153,7 +153,7 @@ pub struct PathPoint {
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedPath {
     /// The waypoints, first = start position, last = goal.
-    pub points: Vec<PathPoint>,
+    pub points: Vec<PlannedPoint>,
     /// Start heading, rad, counter-clockwise from +x of the plan frame.
     pub start_yaw_rad: f64,
     /// The limits the speeds respect.
@@ -298,7 +298,7 @@ pub fn build_path(trajectory: &[(f64, f64)], limits: &SpeedLimits, settings: &Pa
         v[i] = v[i].min((v[i + 1].powi(2) + 2.0 * limits.max_decel_m_s2 * ds).sqrt());
     }
     let points = (0..n)
-        .map(|i| PathPoint { x_m: pts[i].0, y_m: pts[i].1, s_m: s[i], curvature_per_m: kappa[i], speed_m_s: v[i].max(floor) })
+        .map(|i| PlannedPoint { x_m: pts[i].0, y_m: pts[i].1, s_m: s[i], curvature_per_m: kappa[i], speed_m_s: v[i].max(floor) })
         .collect();
     let start_yaw_rad = initial_heading(&pts, settings.spacing_m * 5.0);
     Ok(PlannedPath { points, start_yaw_rad, limits: *limits })
