@@ -401,6 +401,8 @@ impl Dreamer for BuiltinDreamer {
         "builtin"
     }
 
+    /// Over 120 lines: the render loop and its set-up share the sprite, the occluders and the
+    /// degradation state; split when it next grows.
     fn dream(&self, req: &DreamRequest<'_>) -> Result<Dream, DreamError> {
         let cfg = &self.config;
         if req.cancel.is_cancelled() {

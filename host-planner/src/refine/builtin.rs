@@ -527,6 +527,8 @@ impl Refiner for BuiltinRefiner {
         "builtin"
     }
 
+    /// Over 120 lines: one pass of parse → ground → robot pose → motion check → prompt → grounding,
+    /// whose steps share the parsed command and the grounded objects; split when it next grows.
     fn refine(&self, req: &RefineRequest<'_>) -> Result<RefinedTask, RefineError> {
         if req.cancel.is_cancelled() {
             return Err(RefineError::Cancelled);

@@ -318,6 +318,8 @@ impl Dreamer for CosmosCommandDreamer {
         Some(json!({"backend": "cosmos-command", "generation": self.config.generation.fingerprint()}).to_string())
     }
 
+    /// Over 120 lines: spec, process group, log echo, timeout and cancel polling, output checks in
+    /// the order they happen, sharing the child and its log; split when it next grows.
     fn dream(&self, req: &DreamRequest<'_>) -> Result<Dream, DreamError> {
         let cfg = &self.config;
         let g = &cfg.generation;

@@ -374,7 +374,8 @@ type Segment = Box<dyn Fn(f64) -> (f64, f64, f64)>;
 
 /// Time a path within the robot's limits (using `fraction` of each limit for margin), sampled
 /// every `dt_s`: turn in place to the first heading, follow the path along its tangent at up to
-/// `speed_m_s`, turn in place to `final_yaw` (if given). Ends at rest.
+/// `speed_m_s`, turn in place to `final_yaw` (if given). Ends at rest. Over 120 lines: the three
+/// phases share the sampling clock and the limits; split when it next grows.
 pub fn time_parametrize(
     path: &[[f64; 2]],
     start_yaw: f64,

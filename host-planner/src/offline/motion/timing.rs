@@ -90,7 +90,9 @@ fn target_footprint(task: &RefinedTask, objects: &[GroundObject], camera: &Camer
 }
 
 /// Plan the dream's motion (no rendering): obstacles from the scene, goal from the task, the path
-/// and its timing. `frame_camera` is the camera of the image the objects were found in.
+/// and its timing. `frame_camera` is the camera of the image the objects were found in. Over 120
+/// lines: obstacles, goal, stand-off and the fallbacks share the scene's objects; split when it
+/// next grows.
 #[allow(clippy::too_many_arguments)]
 pub fn plan_motion(
     task: &RefinedTask,
