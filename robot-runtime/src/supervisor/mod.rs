@@ -348,11 +348,14 @@ pub fn run(opts: &SupervisorOptions, stop: &AtomicBool) -> Result<Summary, Super
     tracing::info!("supervisor: stopping the platform");
     // (1) Stop the platform.
     let stop_req = Control { request: ControlRequest::Stop as u8, ..Control::default() };
-    let _ = control.publish(stop_req, monotonic_now_ns());
+    if let Err(e) = control.publish(stop_req, monotonic_now_ns()) {
+        tracing::warn!(error = ?e, "supervisor: the shutdown Stop could not be published; the driver's command watchdog stops the platform");
+    }
     let max_v = cfg.limits.max_linear_m_s.max(cfg.limits.max_angular_rad_s * 0.5);
     let decel_s = max_v / cfg.limits.max_decel_m_s2.max(0.1);
     let deadline = Instant::now() + Duration::from_secs_f64(decel_s + 1.0);
     let driver_alive = slots.iter().any(|s| s.role == Role::Driver && s.child.is_some());
+    let mut confirmed = false;
     while driver_alive && Instant::now() < deadline {
         let at_rest = odom
             .take_latest()
@@ -365,10 +368,17 @@ pub fn run(opts: &SupervisorOptions, stop: &AtomicBool) -> Result<Summary, Super
             .flatten()
             .map(|d| matches!(d.state(), DriverState::Stopped | DriverState::Off | DriverState::Fault));
         if at_rest == Some(true) || stopped == Some(true) {
+            confirmed = true;
             break;
         }
-        let _ = control.publish(stop_req, monotonic_now_ns());
+        let _ = control.publish(stop_req, monotonic_now_ns()); // a failure was logged above
         std::thread::sleep(Duration::from_millis(20));
+    }
+    if driver_alive && !confirmed {
+        tracing::warn!(
+            wait_s = decel_s + 1.0,
+            "supervisor: the platform was not confirmed at rest before the driver is stopped"
+        );
     }
     // (2) Gateway and follower, then (3) the driver.
     for roles in [[Role::Gateway, Role::Follower].as_slice(), [Role::Driver].as_slice()] {
