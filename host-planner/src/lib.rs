@@ -11,6 +11,7 @@
 //! * [`link`] — the planner's side of the host↔robot protocol (send a plan, watch status);
 //! * [`video`] — reading and writing videos and frame folders;
 //! * [`detect`] — robot detection with a YOLO ONNX model through ONNX Runtime;
+//! * [`task`] — the refined task a refiner hands to a dreamer (re-exported by [`refine`]);
 //! * [`refine`] — command + scene → refined, grounded task ([`refine::Refiner`]; the VLM backend
 //!   over OpenAI-compatible servers in [`refine::openai`]);
 //! * [`offline`] — what only the offline stand-ins use: the scene's colour segmentation
@@ -47,6 +48,7 @@ pub mod plan_build;
 pub mod pipeline;
 pub mod refine;
 pub mod report;
+pub mod task;
 pub mod rng;
 pub mod trajectory;
 pub mod video;

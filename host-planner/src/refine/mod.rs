@@ -34,6 +34,7 @@ use hw_config::{CameraConfig, RobotConfig};
 use serde::{Deserialize, Serialize};
 
 pub use crate::backend::split_option;
+pub use crate::task::{GroundedObject, ObjectRole, Provenance, RefinedTask, SceneObject, TurnDirection};
 pub use crate::cancel::CancelToken;
 
 /// Everything a refiner may look at.
@@ -53,121 +54,6 @@ pub struct RefineRequest<'a> {
     pub cancel: &'a CancelToken,
 }
 
-/// Which way the motion bends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TurnDirection {
-    /// Curves or turns to the robot's left.
-    Left,
-    /// Curves or turns to the robot's right.
-    Right,
-    /// Essentially straight.
-    Straight,
-}
-
-impl TurnDirection {
-    /// The name used in JSON.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Left => "left",
-            Self::Right => "right",
-            Self::Straight => "straight",
-        }
-    }
-}
-
-/// An object in the scene as a refiner understood it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SceneObject {
-    /// Short description, e.g. "blue box".
-    pub label: String,
-    /// Colour word if known ("blue").
-    pub colour: Option<String>,
-    /// Shape word if known ("box", "cylinder").
-    pub shape: Option<String>,
-    /// Where it is in the captured image: `[x, y]` px of its centre (or its ground contact point).
-    pub image_px: Option<[f64; 2]>,
-    /// Its bounding box in the captured image: `[x_min, y_min, x_max, y_max]` px.
-    pub bbox_px: Option<[f64; 4]>,
-    /// Where it is on the ground: `[x, y]` in the plan frame, m (when known).
-    pub ground_m: Option<[f64; 2]>,
-    /// Which way it faces on the ground, rad in the plan frame (counter-clockwise from +x): the
-    /// robot's start heading, for a refiner that knows it (the built-in). Not part of the JSON
-    /// (a VLM does not give it; the robot's label states it for people), so a task read back from
-    /// a file has `None`.
-    #[serde(skip)]
-    pub heading_rad: Option<f64>,
-}
-
-impl SceneObject {
-    /// An object known only by its label.
-    pub fn labelled(label: impl Into<String>) -> Self {
-        Self { label: label.into(), colour: None, shape: None, image_px: None, bbox_px: None, ground_m: None, heading_rad: None }
-    }
-}
-
-/// The role an object plays in the task.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ObjectRole {
-    /// The robot itself.
-    Robot,
-    /// Where the robot should go.
-    Target,
-    /// Something to keep clear of.
-    Obstacle,
-    /// Seen, but not part of the task.
-    Other,
-}
-
-/// One entry of the grounding: what was found where.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GroundedObject {
-    /// Its role in the task.
-    pub role: ObjectRole,
-    /// The object.
-    pub object: SceneObject,
-}
-
-/// Which backend and model produced a result.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Provenance {
-    /// Backend name (`"openai"`, `"builtin"`, …).
-    pub backend: String,
-    /// Model name as the backend knows it (`"Qwen/Qwen2.5-VL-7B-Instruct"`, …).
-    pub model: String,
-}
-
-/// The refined task: prompt text for the dreamer plus structured intent.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RefinedTask {
-    /// The user's command, verbatim.
-    pub command: String,
-    /// The refined motion description in the paper's style; this is the dreamer's prompt.
-    pub prompt: String,
-    /// Where to go, if the command names a destination.
-    pub target: Option<SceneObject>,
-    /// Objects to keep clear of.
-    pub avoid: Vec<SceneObject>,
-    /// Minimum clearance to obstacles, m.
-    pub clearance_m: Option<f64>,
-    /// Cruise speed, m/s (within the robot's `limits.max_linear_m_s`).
-    pub speed_m_s: Option<f64>,
-    /// Distance to stop short of the target, m.
-    pub stop_distance_m: Option<f64>,
-    /// Which way the motion bends.
-    pub turn: TurnDirection,
-    /// How much it bends, degrees (magnitude, 0–180), if stated.
-    pub turn_deg: Option<f64>,
-    /// What was found where (robot, target, obstacles, others).
-    pub grounding: Vec<GroundedObject>,
-    /// Which backend and model produced this.
-    pub provenance: Provenance,
-}
 
 /// The part of a [`RefinedTask`] a vision-language model writes; the JSON schema sent to the
 /// server ([`schema::reply_schema`]) describes exactly this type (no `ground_m`: a VLM sees

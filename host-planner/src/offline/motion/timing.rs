@@ -13,7 +13,7 @@
 
 use super::{plan, point_free, time_parametrize, Obstacle, PlanError, PlanRequest, PlannerConfig, TimedPose};
 use crate::geometry::{Camera, GroundPlane};
-use crate::refine::{RefinedTask, TurnDirection};
+use crate::task::{RefinedTask, TurnDirection};
 use crate::offline::scene::{ObstacleShape, GroundObject};
 
 /// Video length and limit margin of a motion.
