@@ -11,12 +11,12 @@
 //! * [`link`] — the planner's side of the host↔robot protocol (send a plan, watch status);
 //! * [`video`] — reading and writing videos and frame folders;
 //! * [`detect`] — robot detection with a YOLO ONNX model through ONNX Runtime;
+//! * [`task`] — the refined task a refiner hands to a dreamer (re-exported by [`refine`]);
 //! * [`refine`] — command + scene → refined, grounded task ([`refine::Refiner`]; the VLM backend
 //!   over OpenAI-compatible servers in [`refine::openai`]);
-//! * [`scene`] — colour segmentation of the scene image and the objects it finds, on the ground
-//!   (for the offline built-in backends);
-//! * [`plan_path`] — grid A* + smoothing on the ground plane and its timing within the robot's
-//!   limits (the built-in dreamer's motion);
+//! * [`offline`] — what only the offline stand-ins use: the scene's colour segmentation
+//!   ([`offline::scene`]) and the built-in dreamer's A* motion ([`offline::motion`]);
+//! * [`backend`] — the toolbox both model backends share (HTTP client, image header, API keys);
 //! * [`dream`] — scene + refined task → generated video ([`dream::Dreamer`]; Cosmos-Predict 2.5
 //!   by command or HTTP in [`dream::cosmos`], the content-addressed [`dream::cache`]);
 //! * [`rng`] — the one seeded random number generator (RANSAC's samples, the built-in
@@ -31,9 +31,10 @@
 //!   (`demo --execute`): rig, run, score;
 //! * [`report`] — the output folder: plan.json/plan.bin, trajectory.csv, overlay, annotated
 //!   video, plot, report.json, written atomically;
-//! * [`path`] — from a recovered ground trajectory to the wire plan (resampling, smoothing,
+//! * [`plan_build`] — from a recovered ground trajectory to the wire plan (resampling, smoothing,
 //!   speed profile within the robot's limits, start pose).
 
+pub mod backend;
 pub mod camera_motion;
 pub mod cancel;
 pub mod detect;
@@ -43,13 +44,13 @@ pub mod execute;
 pub mod filter;
 pub mod geometry;
 pub mod link;
-pub mod path;
+pub mod offline;
+pub mod plan_build;
 pub mod pipeline;
-pub mod plan_path;
 pub mod refine;
 pub mod report;
+pub mod task;
 pub mod rng;
-pub mod scene;
 pub mod trajectory;
 pub mod verify;
 pub mod video;

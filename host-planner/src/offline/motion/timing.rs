@@ -12,9 +12,9 @@
 
 
 use super::{plan, point_free, time_parametrize, Obstacle, PlanError, PlanRequest, PlannerConfig, TimedPose};
-use crate::geometry::{Camera, PlanFrame};
-use crate::refine::{RefinedTask, TurnDirection};
-use crate::scene::{Footprint, GroundObject};
+use crate::geometry::{Camera, GroundPlane};
+use crate::task::{RefinedTask, TurnDirection};
+use crate::offline::scene::{ObstacleShape, GroundObject};
 
 /// Video length and limit margin of a motion.
 #[derive(Debug, Clone, PartialEq)]
@@ -72,7 +72,7 @@ pub struct DreamMotion {
 
 
 /// Find the target's footprint among the segmented objects (nearest to its ground position).
-fn target_footprint(task: &RefinedTask, objects: &[GroundObject], camera: &Camera, plan_frame: &PlanFrame) -> Option<(Footprint, Option<usize>)> {
+fn target_footprint(task: &RefinedTask, objects: &[GroundObject], camera: &Camera, plan_frame: &GroundPlane) -> Option<(ObstacleShape, Option<usize>)> {
     let t = task.target.as_ref()?;
     let ground = t.ground_m.or_else(|| {
         let p = t.image_px?;
@@ -85,18 +85,20 @@ fn target_footprint(task: &RefinedTask, objects: &[GroundObject], camera: &Camer
         .min_by(|a, b| a.1.total_cmp(&b.1));
     match nearest {
         Some((i, d)) if d < 0.25 => Some((objects[i].footprint, Some(i))),
-        _ => Some((Footprint::Disc { centre: ground, radius_m: 0.15 }, None)),
+        _ => Some((ObstacleShape::Disc { centre: ground, radius_m: 0.15 }, None)),
     }
 }
 
 /// Plan the dream's motion (no rendering): obstacles from the scene, goal from the task, the path
-/// and its timing. `frame_camera` is the camera of the image the objects were found in.
+/// and its timing. `frame_camera` is the camera of the image the objects were found in. Over 120
+/// lines: obstacles, goal, stand-off and the fallbacks share the scene's objects; split when it
+/// next grows.
 #[allow(clippy::too_many_arguments)]
 pub fn plan_motion(
     task: &RefinedTask,
     objects: &[GroundObject],
     frame_camera: &Camera,
-    plan_frame: &PlanFrame,
+    plan_frame: &GroundPlane,
     robot: &hw_config::RobotConfig,
     start: [f64; 2],
     start_yaw: f64,
