@@ -18,8 +18,8 @@
 //! `fault-seeds=0,1` applies the fault only to dreams with those seeds (`plan --dreams N`
 //! dreams candidate k with seed + k), so a test can make the first dreams bad and a later one good.
 
-use crate::plan_path::TimedPose;
-use crate::plan_path::motion::DreamMotion;
+use crate::offline::motion::TimedPose;
+use crate::offline::motion::timing::DreamMotion;
 
 /// A fault mode; see the [module docs](self).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

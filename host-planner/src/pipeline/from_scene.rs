@@ -302,7 +302,7 @@ fn candidate(req: &mut PlanRequest<'_>, dreamer: &dyn Dreamer, task: &crate::ref
     let ground_truth = dream.ground_truth.clone();
     let requested_speed_m_s = s.speed_m_s.or(task.speed_m_s);
     // The task's objects are grounded in the captured photo's plan frame: the first camera's.
-    let expect = match crate::geometry::PlanFrame::from_config(req.camera) {
+    let expect = match crate::geometry::GroundPlane::from_config(req.camera) {
         Ok(plan) => crate::verify::expectation_from_task(task, &crate::geometry::Camera::from_config(req.camera), &plan, req.robot.body.length_m, req.thresholds),
         Err(_) => crate::verify::Expectation { require_rest: true, thresholds: req.thresholds, ..Default::default() },
     };

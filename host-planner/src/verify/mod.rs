@@ -670,7 +670,7 @@ mod tests {
 pub fn expectation_from_task(
     task: &crate::refine::RefinedTask,
     camera: &crate::geometry::Camera,
-    plan: &crate::geometry::PlanFrame,
+    plan: &crate::geometry::GroundPlane,
     robot_length_m: f64,
     thresholds: Thresholds,
 ) -> Expectation {
@@ -681,7 +681,7 @@ pub fn expectation_from_task(
             let r = plan.ground_from_pixel(camera, &nalgebra::Point2::new(b[2], b[3])).ok()?;
             Some(0.5 * (l - r).norm())
         });
-        r.filter(|v| v.is_finite()).unwrap_or(MIN_OBJECT_RADIUS_M).max(MIN_OBJECT_RADIUS_M)
+        r.filter(|v: &f64| v.is_finite()).unwrap_or(MIN_OBJECT_RADIUS_M).max(MIN_OBJECT_RADIUS_M)
     };
     let obstacles = task
         .grounding
