@@ -543,10 +543,10 @@ impl Dreamer for BuiltinDreamer {
             // task's speed).
             let mut brisk = task.clone();
             brisk.speed_m_s = None;
-            if let Ok(m) = plan_motion(&brisk, &objects, &camera, &plan_frame, req.robot, start, start_yaw, &cfg.motion()) {
-                if m.completes_in_video {
-                    motion = m;
-                }
+            if let Ok(m) = plan_motion(&brisk, &objects, &camera, &plan_frame, req.robot, start, start_yaw, &cfg.motion())
+                && m.completes_in_video
+            {
+                motion = m;
             }
         }
         if let Some(f) = fault {

@@ -558,6 +558,50 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
     Verification { passed, checks, thresholds: *th }
 }
 
+/// What a refined task expects of its dream: the goal region around the target (its ground
+/// position, widened by its footprint, the robot's half length, the stop distance — 0.3 m when
+/// the task states none — and [`TARGET_SLACK_M`]) and every grounded object's footprint as a
+/// circle (its centre on the ground; its radius half the ground width under its image box's
+/// bottom edge, at least [`MIN_OBJECT_RADIUS_M`]). Objects without a ground position are left
+/// out; so is the robot.
+pub fn expectation_from_task(
+    task: &crate::refine::RefinedTask,
+    camera: &crate::geometry::Camera,
+    plan: &crate::geometry::GroundPlane,
+    robot_length_m: f64,
+    thresholds: Thresholds,
+) -> Expectation {
+    use crate::refine::ObjectRole;
+    let radius = |o: &crate::refine::SceneObject| -> f64 {
+        let r = o.bbox_px.and_then(|b| {
+            let l = plan.ground_from_pixel(camera, &nalgebra::Point2::new(b[0], b[3])).ok()?;
+            let r = plan.ground_from_pixel(camera, &nalgebra::Point2::new(b[2], b[3])).ok()?;
+            Some(0.5 * (l - r).norm())
+        });
+        r.filter(|v: &f64| v.is_finite()).unwrap_or(MIN_OBJECT_RADIUS_M).max(MIN_OBJECT_RADIUS_M)
+    };
+    let obstacles = task
+        .grounding
+        .iter()
+        .filter(|g| g.role != ObjectRole::Robot)
+        .filter_map(|g| {
+            let [x, y] = g.object.ground_m?;
+            Some(Footprint::Circle { name: g.object.label.clone(), x_m: x, y_m: y, radius_m: radius(&g.object) })
+        })
+        .collect();
+    let goal = task.target.as_ref().and_then(|t| {
+        let [x, y] = t.ground_m?;
+        let reach = radius(t) + 0.5 * robot_length_m + task.stop_distance_m.unwrap_or(0.3) + TARGET_SLACK_M;
+        Some(GoalRegion { x_m: x, y_m: y, radius_m: reach })
+    });
+    Expectation { goal, obstacles, require_rest: true, thresholds }
+}
+
+/// See [`expectation_from_task`], m.
+pub const TARGET_SLACK_M: f64 = 0.3;
+/// See [`expectation_from_task`], m.
+pub const MIN_OBJECT_RADIUS_M: f64 = 0.05;
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::panic)]
@@ -661,46 +705,3 @@ mod tests {
     }
 }
 
-/// What a refined task expects of its dream: the goal region around the target (its ground
-/// position, widened by its footprint, the robot's half length, the stop distance — 0.3 m when
-/// the task states none — and [`TARGET_SLACK_M`]) and every grounded object's footprint as a
-/// circle (its centre on the ground; its radius half the ground width under its image box's
-/// bottom edge, at least [`MIN_OBJECT_RADIUS_M`]). Objects without a ground position are left
-/// out; so is the robot.
-pub fn expectation_from_task(
-    task: &crate::refine::RefinedTask,
-    camera: &crate::geometry::Camera,
-    plan: &crate::geometry::GroundPlane,
-    robot_length_m: f64,
-    thresholds: Thresholds,
-) -> Expectation {
-    use crate::refine::ObjectRole;
-    let radius = |o: &crate::refine::SceneObject| -> f64 {
-        let r = o.bbox_px.and_then(|b| {
-            let l = plan.ground_from_pixel(camera, &nalgebra::Point2::new(b[0], b[3])).ok()?;
-            let r = plan.ground_from_pixel(camera, &nalgebra::Point2::new(b[2], b[3])).ok()?;
-            Some(0.5 * (l - r).norm())
-        });
-        r.filter(|v: &f64| v.is_finite()).unwrap_or(MIN_OBJECT_RADIUS_M).max(MIN_OBJECT_RADIUS_M)
-    };
-    let obstacles = task
-        .grounding
-        .iter()
-        .filter(|g| g.role != ObjectRole::Robot)
-        .filter_map(|g| {
-            let [x, y] = g.object.ground_m?;
-            Some(Footprint::Circle { name: g.object.label.clone(), x_m: x, y_m: y, radius_m: radius(&g.object) })
-        })
-        .collect();
-    let goal = task.target.as_ref().and_then(|t| {
-        let [x, y] = t.ground_m?;
-        let reach = radius(t) + 0.5 * robot_length_m + task.stop_distance_m.unwrap_or(0.3) + TARGET_SLACK_M;
-        Some(GoalRegion { x_m: x, y_m: y, radius_m: reach })
-    });
-    Expectation { goal, obstacles, require_rest: true, thresholds }
-}
-
-/// See [`expectation_from_task`], m.
-pub const TARGET_SLACK_M: f64 = 0.3;
-/// See [`expectation_from_task`], m.
-pub const MIN_OBJECT_RADIUS_M: f64 = 0.05;
