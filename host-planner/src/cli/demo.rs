@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use host_planner::execute::{execute_plan, find_dtn_robot, ExecuteConfig};
+use host_planner::link::plan_file::PlanFile;
 use host_planner::pipeline::{exit_code, ExtractOutcome};
 use hw_config::RobotConfig;
 use serde_json::json;
@@ -108,6 +109,13 @@ pub fn run(a: &DemoArgs) -> ExitCode {
 
 /// `demo --execute`: the plan just made, on a simulated robot; report.json gains `execution`.
 fn execute(a: &DemoArgs, robot_file: &Path, mut outcome: ExtractOutcome) -> ExitCode {
+    // The plan as written to plan.json and read back, exactly what `dreamtonav send` would send.
+    let plan_path = a.out.join("plan.json");
+    let file = plan_path.display().to_string();
+    let plan = match PlanFile::load(&plan_path).and_then(|p| p.to_plan(&file)) {
+        Ok(p) => p,
+        Err(e) => return fail(a.json, exit_code::INTERNAL, &e.to_string()),
+    };
     let robot = match RobotConfig::load(robot_file) {
         Ok(r) => r,
         Err(e) => return fail(a.json, exit_code::BAD_INPUT, &e.to_string()),
@@ -122,7 +130,7 @@ fn execute(a: &DemoArgs, robot_file: &Path, mut outcome: ExtractOutcome) -> Exit
             eprintln!("{m}");
         }
     };
-    let report = match execute_plan(&outcome.plan, robot_file, &robot, &a.out, &ExecuteConfig::new(bin), &mut progress) {
+    let report = match execute_plan(&plan, robot_file, &robot, &a.out, &ExecuteConfig::new(bin), &mut progress) {
         Ok(r) => r,
         Err(e) => return fail(a.json, exit_code::EXECUTION_FAILED, &format!("execute: {e}")),
     };
