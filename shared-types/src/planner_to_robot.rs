@@ -101,7 +101,7 @@ impl PoseMm {
             return Err(ValidationError::NonFinite { field: FieldPath::field("start.yaw") });
         }
         let yaw = crate::geometry::wrap_angle_rad(yaw_rad);
-        let yaw_mrad = (yaw * 1000.0).round().clamp(-PI_MRAD as f64, PI_MRAD as f64) as i16;
+        let yaw_mrad = libm::round(yaw * 1000.0).clamp(-PI_MRAD as f64, PI_MRAD as f64) as i16;
         Ok(Self { x_mm, y_mm, yaw_mrad })
     }
 
@@ -161,7 +161,7 @@ pub fn quantise_speed(v_m_s: f64, field: FieldPath) -> Result<NonZeroU16, Valida
     if !v_m_s.is_finite() {
         return Err(ValidationError::NonFinite { field });
     }
-    let mm_s = (v_m_s * 1000.0).round();
+    let mm_s = libm::round(v_m_s * 1000.0);
     if !(1.0..=MAX_SPEED_MM_S as f64).contains(&mm_s) {
         return Err(ValidationError::SpeedOutOfBounds {
             field,
@@ -180,7 +180,7 @@ fn quantise_coord(v_m: f64, field: FieldPath) -> Result<i32, ValidationError> {
     if !v_m.is_finite() {
         return Err(ValidationError::NonFinite { field });
     }
-    let mm = (v_m * 1000.0).round();
+    let mm = libm::round(v_m * 1000.0);
     if mm.abs() > COORD_LIMIT_MM as f64 {
         return Err(ValidationError::CoordinateOutOfBounds {
             field,
@@ -253,7 +253,7 @@ impl Plan {
         let mut len = 0.0;
         for w in &self.waypoints {
             let p = (w.x_m(), w.y_m());
-            len += ((p.0 - prev.0).powi(2) + (p.1 - prev.1).powi(2)).sqrt();
+            len += libm::sqrt((p.0 - prev.0) * (p.0 - prev.0) + (p.1 - prev.1) * (p.1 - prev.1));
             prev = p;
         }
         len
