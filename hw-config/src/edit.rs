@@ -137,6 +137,13 @@ impl TomlEdit {
                     Go1StateCrc::None => "none",
                 });
             }
+            DriverProtocol::UnitreeGo2Dds(c) => {
+                t["interface"] = value(c.interface.as_str());
+                t["domain_id"] = value(i64::from(c.domain_id));
+                if let Some(m) = &c.motion_service {
+                    t["motion_service"] = value(m.as_str());
+                }
+            }
         }
         self.doc["driver"] = Item::Table(t);
         Ok(())

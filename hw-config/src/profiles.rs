@@ -9,6 +9,8 @@ pub const ROBOT_UGV_ODRIVE_SERIAL: &str = include_str!("../robots/ugv-odrive-ser
 pub const ROBOT_SCOUT_MINI: &str = include_str!("../robots/scout-mini.toml");
 /// Unitree Go1 (high-level UDP).
 pub const ROBOT_GO1: &str = include_str!("../robots/go1.toml");
+/// Unitree Go2 (sport service over DDS).
+pub const ROBOT_GO2: &str = include_str!("../robots/go2.toml");
 /// An elevated third-person camera at the video model's native 1280×704.
 pub const CAMERA_ELEVATED_1280X704: &str = include_str!("../cameras/elevated-1280x704.toml");
 
@@ -18,6 +20,7 @@ pub const ROBOTS: &[(&str, &str)] = &[
     ("robots/ugv-odrive-serial.toml", ROBOT_UGV_ODRIVE_SERIAL),
     ("robots/scout-mini.toml", ROBOT_SCOUT_MINI),
     ("robots/go1.toml", ROBOT_GO1),
+    ("robots/go2.toml", ROBOT_GO2),
 ];
 
 /// Every shipped camera profile as (file name, text).

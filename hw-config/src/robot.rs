@@ -36,7 +36,7 @@
 //! # max_lateral_m_s = 0.4          # quadruped only (required there)
 //!
 //! [driver]
-//! protocol = "odrive-can"          # odrive-can | agilex-can | odrive-serial | unitree-go1-udp
+//! protocol = "odrive-can"          # odrive-can | agilex-can | odrive-serial | unitree-go1-udp | unitree-go2-dds
 //! dry_run = false                  # decode and log, never transmit
 //! interface = "can0"               # odrive-can / agilex-can
 //! left_node_id = 0                 # odrive-can: CAN Simple node ids (0..=63)
@@ -44,6 +44,10 @@
 //! # agilex-can: odometry_left_sign = 1, odometry_right_sign = 1, command_rate_hz = 50   (+1, +1: ugv_sdk's convention)
 //! # odrive-serial: device = "/dev/ttyACM0", baud = 115200, left_axis = 0, right_axis = 1, checksum = true
 //! # unitree-go1-udp: local_addr = "0.0.0.0:8090", robot_addr = "192.168.123.161:8082", state_crc = "sdk"
+//! # unitree-go2-dds: interface = "eth0" (the robot's network; "lo" for the simulator),
+//! #   domain_id = 0 (0..=232), motion_service = "mcf" (optional: select it when another or none runs);
+//! #   limits within the sport API's ranges (max_linear_m_s <= 2.5, max_lateral_m_s <= 1.0,
+//! #   max_angular_rad_s <= 4.0)
 //!
 //! [follower]
 //! rate_hz = 50.0
@@ -288,6 +292,26 @@ pub struct UnitreeGo1Udp {
     pub state_crc: Go1StateCrc,
 }
 
+/// Unitree Go2 sport service over DDS settings.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnitreeGo2Dds {
+    /// Network interface the DDS participant uses (`eth0`, `lo`, ...).
+    pub interface: String,
+    /// DDS domain id (the robot uses 0).
+    pub domain_id: u16,
+    /// The motion service to select when the motion switcher reports another one or none
+    /// (current firmware: `mcf`); `None`: only check that one runs.
+    pub motion_service: Option<String>,
+}
+
+/// The Go2 sport API's documented Move ranges: forward 3.8 m/s, backward 2.5 m/s (the limits
+/// are symmetric, so 2.5), sideways 1.0 m/s, yaw 4 rad/s.
+pub const GO2_MAX_LINEAR_M_S: f64 = 2.5;
+/// See [`GO2_MAX_LINEAR_M_S`].
+pub const GO2_MAX_LATERAL_M_S: f64 = 1.0;
+/// See [`GO2_MAX_LINEAR_M_S`].
+pub const GO2_MAX_ANGULAR_RAD_S: f64 = 4.0;
+
 /// The protocol the driver speaks and its settings.
 #[derive(Debug, Clone, PartialEq)]
 pub enum DriverProtocol {
@@ -299,6 +323,8 @@ pub enum DriverProtocol {
     OdriveSerial(OdriveSerial),
     /// Unitree Go1 high-level UDP.
     UnitreeGo1Udp(UnitreeGo1Udp),
+    /// Unitree Go2 sport service over DDS.
+    UnitreeGo2Dds(UnitreeGo2Dds),
 }
 
 impl DriverProtocol {
@@ -309,6 +335,7 @@ impl DriverProtocol {
             Self::AgilexCan(_) => "agilex-can",
             Self::OdriveSerial(_) => "odrive-serial",
             Self::UnitreeGo1Udp(_) => "unitree-go1-udp",
+            Self::UnitreeGo2Dds(_) => "unitree-go2-dds",
         }
     }
 }
@@ -493,6 +520,8 @@ struct RawDriver {
     local_addr: Option<String>,
     robot_addr: Option<String>,
     state_crc: Option<Go1StateCrc>,
+    domain_id: Option<i64>,
+    motion_service: Option<String>,
 }
 
 /// The protocols and the kinds they drive.
@@ -501,6 +530,7 @@ const PROTOCOLS: &[(&str, RobotKind)] = &[
     ("agilex-can", RobotKind::DiffDrive),
     ("odrive-serial", RobotKind::DiffDrive),
     ("unitree-go1-udp", RobotKind::Quadruped),
+    ("unitree-go2-dds", RobotKind::Quadruped),
 ];
 
 impl RobotConfig {
@@ -593,6 +623,14 @@ impl RobotConfig {
         };
 
         let driver = parse_driver(&raw.driver, raw.kind, &mut v);
+        if matches!(driver, Some(DriverProtocol::UnitreeGo2Dds(_))) {
+            // The sport API's documented Move ranges.
+            v.above_at_most("limits.max_linear_m_s", l.max_linear_m_s, 0.0, GO2_MAX_LINEAR_M_S);
+            v.above_at_most("limits.max_angular_rad_s", l.max_angular_rad_s, 0.0, GO2_MAX_ANGULAR_RAD_S);
+            if let Some(lat) = l.max_lateral_m_s {
+                v.above_at_most("limits.max_lateral_m_s", lat, 0.0, GO2_MAX_LATERAL_M_S);
+            }
+        }
 
         let f = &raw.follower;
         v.within("follower.rate_hz", f.rate_hz, 10.0, 1000.0);
@@ -743,7 +781,7 @@ fn parse_driver(d: &RawDriver, kind: RobotKind, v: &mut Validator) -> Option<Dri
         );
     }
     // Which optional fields each protocol uses; any other present field is an error.
-    let present: [(&str, bool); 14] = [
+    let present: [(&str, bool); 16] = [
         ("interface", d.interface.is_some()),
         ("left_node_id", d.left_node_id.is_some()),
         ("right_node_id", d.right_node_id.is_some()),
@@ -758,15 +796,20 @@ fn parse_driver(d: &RawDriver, kind: RobotKind, v: &mut Validator) -> Option<Dri
         ("local_addr", d.local_addr.is_some()),
         ("robot_addr", d.robot_addr.is_some()),
         ("state_crc", d.state_crc.is_some()),
+        ("domain_id", d.domain_id.is_some()),
+        ("motion_service", d.motion_service.is_some()),
     ];
     let used: &[&str] = match proto {
         "odrive-can" => &["interface", "left_node_id", "right_node_id"],
         "agilex-can" => &["interface", "odometry_left_sign", "odometry_right_sign", "command_rate_hz"],
         "odrive-serial" => &["device", "baud", "left_axis", "right_axis", "checksum"],
+        "unitree-go2-dds" => &["interface", "domain_id"],
         _ => &["local_addr", "robot_addr", "state_crc"],
     };
+    // Fields a protocol takes but does not require.
+    let optional: &[&str] = if proto == "unitree-go2-dds" { &["motion_service"] } else { &[] };
     for (field, is_present) in present {
-        if is_present && !used.contains(&field) {
+        if is_present && !used.contains(&field) && !optional.contains(&field) {
             v.fail(format!("driver.{field}"), format!("absent for protocol \"{proto}\""), "a value");
         }
     }
@@ -838,6 +881,22 @@ fn parse_driver(d: &RawDriver, kind: RobotKind, v: &mut Validator) -> Option<Dri
                 right_axis: ra.clamp(0, 1) as u8,
                 checksum: d.checksum.unwrap_or(true),
             })
+        }
+        "unitree-go2-dds" => {
+            let interface = d.interface.clone().unwrap_or_default();
+            if d.interface.is_some() && (interface.is_empty() || interface.len() > 15 || interface.contains(['/', ' ', '\0'])) {
+                v.fail("driver.interface", "a network interface name like \"eth0\" or \"lo\" (1..=15 characters)", format!("{interface:?}"));
+            }
+            let domain = d.domain_id.unwrap_or(0);
+            // RTPS port mapping: 7400 + 250 * domain + offsets must stay below 65536.
+            v.int_within("driver.domain_id", domain, 0, 232);
+            let motion_service = d.motion_service.clone();
+            if let Some(m) = &motion_service
+                && (m.is_empty() || m.len() > 32 || !m.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-'))
+            {
+                v.fail("driver.motion_service", "a service name like \"mcf\" (1..=32 of [A-Za-z0-9_-])", format!("{m:?}"));
+            }
+            DriverProtocol::UnitreeGo2Dds(UnitreeGo2Dds { interface, domain_id: domain.clamp(0, 232) as u16, motion_service })
         }
         _ => {
             let local = addr("local_addr", &d.local_addr, v);

@@ -56,7 +56,7 @@ fn driver_fields_must_match_the_protocol_and_kind() {
 
     let unknown = profiles::ROBOT_UGV_ODRIVE.replace("protocol = \"odrive-can\"", "protocol = \"odrive-usb\"");
     let msg = robot_err(&unknown).to_string();
-    assert!(msg.contains("driver.protocol must be one of \"odrive-can\", \"agilex-can\", \"odrive-serial\", \"unitree-go1-udp\", got \"odrive-usb\""), "{msg}");
+    assert!(msg.contains("driver.protocol must be one of \"odrive-can\", \"agilex-can\", \"odrive-serial\", \"unitree-go1-udp\", \"unitree-go2-dds\", got \"odrive-usb\""), "{msg}");
 
     let same = profiles::ROBOT_UGV_ODRIVE.replace("right_node_id = 1", "right_node_id = 0");
     assert!(robot_err(&same).to_string().contains("driver.right_node_id must be different from driver.left_node_id (0), got 0"));
@@ -165,4 +165,41 @@ fn network_rates_ages_and_state_dir_are_validated() {
     let rel = profiles::ROBOT_UGV_ODRIVE.replace("state_dir = \"/var/lib/dreamtonav\"", "state_dir = \"state\"");
     let r = RobotConfig::from_toml_str(&rel, "/opt/robots/ugv.toml").unwrap();
     assert_eq!(r.network.state_dir, Path::new("/opt/robots/state"));
+}
+
+#[test]
+fn go2_dds_driver_is_validated() {
+    let go2 = RobotConfig::from_toml_str(profiles::ROBOT_GO2, "robots/go2.toml").unwrap();
+    assert_eq!(go2.kind, RobotKind::Quadruped);
+    let DriverProtocol::UnitreeGo2Dds(c) = &go2.driver.protocol else { panic!("{:?}", go2.driver.protocol) };
+    assert_eq!((c.interface.as_str(), c.domain_id, c.motion_service.as_deref()), ("eth0", 0, Some("mcf")));
+
+    // motion_service is optional.
+    let plain = profiles::ROBOT_GO2.replace("motion_service = \"mcf\"", "");
+    let r = RobotConfig::from_toml_str(&plain, "robots/go2.toml").unwrap();
+    assert!(matches!(r.driver.protocol, DriverProtocol::UnitreeGo2Dds(ref c) if c.motion_service.is_none()));
+
+    let err = |text: String| RobotConfig::from_toml_str(&text, "robots/go2.toml").unwrap_err().to_string();
+    let msg = err(profiles::ROBOT_GO2.replace("domain_id = 0", "domain_id = 233"));
+    assert!(msg.contains("robots/go2.toml: driver.domain_id must be within 0..=232, got 233"), "{msg}");
+    let msg = err(profiles::ROBOT_GO2.replace("domain_id = 0\n", ""));
+    assert!(msg.contains("driver.domain_id must be set for protocol \"unitree-go2-dds\", got missing"), "{msg}");
+    let msg = err(profiles::ROBOT_GO2.replace("interface = \"eth0\"", "interface = \"\""));
+    assert!(msg.contains("driver.interface must be a network interface name"), "{msg}");
+    let msg = err(profiles::ROBOT_GO2.replace("motion_service = \"mcf\"", "motion_service = \"m c f\""));
+    assert!(msg.contains("driver.motion_service must be a service name"), "{msg}");
+    let msg = err(profiles::ROBOT_GO2.replace("domain_id = 0", "domain_id = 0\nstate_crc = \"sdk\""));
+    assert!(msg.contains("driver.state_crc must be absent for protocol \"unitree-go2-dds\", got a value"), "{msg}");
+    // The sport API's documented Move ranges.
+    let fast = profiles::ROBOT_GO2
+        .replace("max_linear_m_s = 1.0", "max_linear_m_s = 3.0")
+        .replace("max_lateral_m_s = 0.4", "max_lateral_m_s = 1.5")
+        .replace("max_angular_rad_s = 1.5", "max_angular_rad_s = 5.0");
+    let msg = err(fast);
+    assert!(msg.contains("limits.max_linear_m_s must be > 0 and <= 2.5, got 3"), "{msg}");
+    assert!(msg.contains("limits.max_lateral_m_s must be > 0 and <= 1, got 1.5"), "{msg}");
+    assert!(msg.contains("limits.max_angular_rad_s must be > 0 and <= 4, got 5"), "{msg}");
+    // A diff drive cannot use it.
+    let msg = err(profiles::ROBOT_UGV_ODRIVE.replace("protocol = \"odrive-can\"", "protocol = \"unitree-go2-dds\""));
+    assert!(msg.contains("driver.protocol must be a protocol for kind = \"diff_drive\""), "{msg}");
 }

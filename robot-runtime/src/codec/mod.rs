@@ -10,12 +10,15 @@
 //! * [`agilex`] — AgileX CAN protocol v2 (big-endian, Scout / Scout Mini / Tracer);
 //! * [`odrive_ascii`] — ODrive ASCII protocol over serial (lines, optional XOR checksum);
 //! * [`go1`] — Unitree Go1 high-level UDP (HighCmd 129 B / HighState 1087 B, SDK CRC32).
+//! * [`go2`] — Unitree Go2 sport service over DDS: `Request_`, `Response_`, `SportModeState_` in
+//!   XCDR1 (needs `alloc`).
 //!
 //! Golden byte vectors, built from the documented layouts, pin every message in each
 //! module's tests: a failing golden test means a protocol change, not a new vector.
 
 pub mod agilex;
 pub mod go1;
+pub mod go2;
 pub mod odrive_ascii;
 pub mod odrive_can;
 

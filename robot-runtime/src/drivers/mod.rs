@@ -17,7 +17,8 @@
 //!   in-memory one for tests; [`link::DryRun`] wraps any of them to decode-and-log only;
 //! * [`platform`] — the [`platform::Platform`] trait each protocol implements and the generic
 //!   loop [`platform::run_platform`] that joins a platform, the shaper and IPC;
-//! * [`odrive_can`], [`agilex_can`], [`odrive_serial`], [`go1`] — the four platforms.
+//! * [`odrive_can`], [`agilex_can`], [`odrive_serial`], [`go1`] — four platforms; [`go2`] — the
+//!   Unitree Go2 over DDS ([`dds`], cargo feature `go2`).
 
 use std::sync::atomic::AtomicBool;
 
@@ -28,8 +29,11 @@ use crate::clock::Clock;
 
 pub mod agilex_can;
 pub mod can_port;
+#[cfg(feature = "go2")]
+pub mod dds;
 pub mod motion;
 pub mod go1;
+pub mod go2;
 pub mod link;
 pub mod odrive_can;
 pub mod odrive_serial;
@@ -101,5 +105,36 @@ pub fn run(
             let p = go1::Go1Platform::new(cfg, l)?;
             platform::run_platform(cfg, p, ipc, clock, shutdown)
         }
+        DriverProtocol::UnitreeGo2Dds(c) => run_go2(cfg, c, ipc, clock, shutdown, dry),
     }
+}
+
+#[cfg(feature = "go2")]
+fn run_go2(
+    cfg: &hw_config::RobotConfig,
+    c: &hw_config::robot::UnitreeGo2Dds,
+    ipc: &mut dyn DriverIpc,
+    clock: &dyn Clock,
+    shutdown: &AtomicBool,
+    dry: bool,
+) -> Result<(), DriverError> {
+    let dds: Box<dyn go2::SportLink> = Box::new(dds::DdsSportLink::open(c.domain_id, &c.interface)?);
+    let l: Box<dyn go2::SportLink> = if dry { Box::new(go2::DrySportLink::new(dds)) } else { dds };
+    let p = go2::Go2Platform::new(cfg, l)?;
+    platform::run_platform(cfg, p, ipc, clock, shutdown)
+}
+
+#[cfg(not(feature = "go2"))]
+fn run_go2(
+    cfg: &hw_config::RobotConfig,
+    _c: &hw_config::robot::UnitreeGo2Dds,
+    _ipc: &mut dyn DriverIpc,
+    _clock: &dyn Clock,
+    _shutdown: &AtomicBool,
+    _dry: bool,
+) -> Result<(), DriverError> {
+    Err(DriverError::Config(format!(
+        "{}: driver.protocol \"unitree-go2-dds\" needs dtn-robot built with the `go2` feature (the default)",
+        cfg.source.display()
+    )))
 }
