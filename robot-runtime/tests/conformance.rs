@@ -973,3 +973,48 @@ fn agilex_odometer_signs_are_checked_against_the_motion_state() {
     let (field, _, _) = drive((1.0, -1.0), (1.0, -1.0), true);
     assert_eq!(field, None, "a base wired with a reversed right odometer, described so");
 }
+
+/// A DDS domain for one test: other DDS programs on the host (and parallel tests) cross-talk
+/// on a shared domain. Derived from the process id, so parallel test processes differ.
+#[cfg(feature = "go2")]
+fn go2_domain(offset: u16) -> u16 {
+    (std::process::id() % 100) as u16 * 2 + 20 + offset
+}
+
+#[cfg(feature = "go2")]
+#[test]
+fn conformance_go2_over_dds_on_loopback() {
+    let domain = go2_domain(0);
+    let mut cfg = load(profiles::ROBOT_GO2, "go2.toml");
+    let DriverProtocol::UnitreeGo2Dds(c) = &mut cfg.driver.protocol else { unreachable!() };
+    c.interface = "lo".into();
+    c.domain_id = domain;
+    let sim_ctl = SimControl::new();
+    let mut robot = robot_runtime::sim::go2::Go2Robot::new(cfg.limits.max_accel_m_s2, 7, "mcf");
+    let opts = robot_runtime::sim::go2::Go2SimOptions {
+        domain_id: domain,
+        interface: "lo".into(),
+        service: "mcf".into(),
+        state_rate_hz: 500.0,
+        requests_csv: None,
+    };
+    let ctl = Arc::clone(&sim_ctl);
+    let sim_thread = std::thread::spawn(move || {
+        let mut log = TruthLog::create(None, 0.01).unwrap();
+        robot_runtime::sim::go2::run(&mut robot, &opts, &MonotonicClock, &ctl, &mut log).unwrap();
+    });
+    let ipc = TestIpc::default();
+    let shutdown = Arc::new(AtomicBool::new(false));
+    let driver = spawn_driver(cfg, &ipc, &shutdown, |cfg, ipc, sd| drivers::run(cfg, ipc, &MonotonicClock, sd));
+    conformance(Pair {
+        name: "go2/dds",
+        ipc,
+        lose_link: pause_fn(&sim_ctl),
+        sim: sim_ctl,
+        sim_thread: Some(sim_thread),
+        shutdown,
+        driver: Some(driver),
+        lost_faults: Faults::CONTROLLER_HEARTBEAT_LOST,
+        controller_fault: Some(Faults::CONTROLLER_ERROR),
+    });
+}

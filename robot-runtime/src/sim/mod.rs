@@ -7,6 +7,7 @@
 //! | `agilex-can`    | SocketCAN (`vcan0`)                   | standby until 0x421, 500 ms command timeout, odometers |
 //! | `odrive-serial` | a pseudo-terminal (symlinked at `--link`) | ASCII protocol, watchdog, empty-line quirk |
 //! | `go1`           | UDP (`127.0.0.1:8082`)                | [`plant::QuadrupedPlant`]: tracking lag, drift |
+//! | `go2`           | DDS on `lo` (feature `go2`)           | sport service, motion switcher, StandUp joint lock, ~1 s Move hold, [`plant::QuadrupedPlant`] |
 //!
 //! The plants model motor velocity lag and acceleration limits, encoder quantisation, wheel
 //! slip noise (seeded), the quadruped's velocity-tracking lag and drift, and the controllers'
@@ -41,6 +42,7 @@ pub mod agilex_can;
 mod can_io;
 pub mod fault_link;
 pub mod go1;
+pub mod go2;
 pub mod odrive_axis;
 pub mod odrive_can;
 pub mod odrive_serial;
@@ -110,6 +112,28 @@ pub enum SimCommand {
         /// How to write HighState's crc: sdk | plain.
         #[arg(long, default_value = "sdk")]
         state_crc: String,
+        /// Common options.
+        #[command(flatten)]
+        opts: SimOptions,
+    },
+    /// Unitree Go2 sport service over DDS (the robot side: sport service, motion switcher, state).
+    Go2 {
+        /// DDS domain id (the driver's driver.domain_id).
+        #[arg(long, default_value_t = 0)]
+        domain_id: u16,
+        /// Network interface (the driver's driver.interface).
+        #[arg(long, default_value = "lo")]
+        interface: String,
+        /// The motion service running at start; "" for none (the sport topics stay silent
+        /// until a SelectMode).
+        #[arg(long, default_value = "mcf")]
+        service: String,
+        /// rt/sportmodestate rate, Hz.
+        #[arg(long, default_value_t = 500.0)]
+        state_rate_hz: f64,
+        /// Log every request received as CSV (unix_s,api_id,noreply,code).
+        #[arg(long)]
+        requests_csv: Option<PathBuf>,
         /// Common options.
         #[command(flatten)]
         opts: SimOptions,
@@ -240,6 +264,26 @@ pub fn run(cmd: SimCommand) -> anyhow::Result<()> {
             stop_after(&ctl, opts.duration_s);
             sim.run(&sock, &clock, &ctl, &mut log)?;
         }
+        SimCommand::Go2 { domain_id, interface, service, state_rate_hz, requests_csv, opts } => {
+            let cfg = load_robot(opts.robot.as_deref(), profiles::ROBOT_GO2, "go2.toml")?;
+            let mut log = TruthLog::create(opts.truth_csv.as_deref(), 0.01)?;
+            let mut robot = go2::Go2Robot::new(cfg.limits.max_accel_m_s2, opts.seed, &service);
+            let o = go2::Go2SimOptions { domain_id, interface, service, state_rate_hz, requests_csv };
+            stop_after(&ctl, opts.duration_s);
+            run_go2(&mut robot, &o, &clock, &ctl, &mut log)?;
+        }
     }
     Ok(())
+}
+
+#[cfg(feature = "go2")]
+fn run_go2(robot: &mut go2::Go2Robot, o: &go2::Go2SimOptions, clock: &MonotonicClock, ctl: &SimControl, log: &mut TruthLog) -> anyhow::Result<()> {
+    println!("go2 sim on DDS domain {} interface {} (motion service {:?})", o.domain_id, o.interface, o.service);
+    go2::run(robot, o, clock, ctl, log)?;
+    Ok(())
+}
+
+#[cfg(not(feature = "go2"))]
+fn run_go2(_robot: &mut go2::Go2Robot, _o: &go2::Go2SimOptions, _clock: &MonotonicClock, _ctl: &SimControl, _log: &mut TruthLog) -> anyhow::Result<()> {
+    anyhow::bail!("dtn-robot sim go2 needs the `go2` feature (the default)")
 }
