@@ -19,7 +19,9 @@ use std::net::IpAddr;
 
 use rustdds::no_key::{DataReader, DataWriter, Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter};
 use rustdds::policy::{Durability, History, Reliability};
-use rustdds::{DomainParticipant, DomainParticipantBuilder, QosPolicies, QosPolicyBuilder, RepresentationIdentifier, TopicKind};
+use rustdds::{
+    DataWriterStatus, DomainParticipant, DomainParticipantBuilder, QosPolicies, QosPolicyBuilder, RepresentationIdentifier, StatusEvented, TopicKind,
+};
 
 use super::go2::{Service, SportLink};
 use super::link::LinkError;
@@ -188,6 +190,8 @@ pub struct DdsSportLink {
     sport_resp: Reader<Response>,
     switcher_resp: Reader<Response>,
     state: Reader<SportModeState>,
+    /// Readers matched by the sport and motion-switcher request writers.
+    matched: [i32; 2],
     _dp: DomainParticipant,
 }
 
@@ -201,6 +205,7 @@ impl DdsSportLink {
             sport_resp: reader(&dp, TOPIC_SPORT_RESPONSE, RESPONSE_TYPE, 32)?,
             switcher_resp: reader(&dp, TOPIC_MOTION_SWITCHER_RESPONSE, RESPONSE_TYPE, 8)?,
             state: reader(&dp, TOPIC_SPORT_MODE_STATE, SPORT_MODE_STATE_TYPE, 1)?,
+            matched: [0; 2],
             _dp: dp,
         })
     }
@@ -220,6 +225,19 @@ impl SportLink for DdsSportLink {
             return Ok(Some((Service::Sport, r)));
         }
         Ok(take(&mut self.switcher_resp, TOPIC_MOTION_SWITCHER_RESPONSE)?.map(|r| (Service::MotionSwitcher, r)))
+    }
+
+    fn request_matched(&mut self, service: Service) -> bool {
+        let (w, n) = match service {
+            Service::Sport => (&self.sport_req, &mut self.matched[0]),
+            Service::MotionSwitcher => (&self.switcher_req, &mut self.matched[1]),
+        };
+        while let Some(st) = w.try_recv_status() {
+            if let DataWriterStatus::PublicationMatched { current, .. } = st {
+                *n = current.count();
+            }
+        }
+        *n > 0
     }
 
     fn recv_state(&mut self) -> Result<Option<SportModeState>, LinkError> {

@@ -6,6 +6,7 @@
 //! `rt/sportmodestate`.
 //!
 //! Start-up, each step with a timeout and an error that says what was expected:
+//! 0. discovery: the motion switcher's request reader must be matched (requests are volatile);
 //! 1. CheckMode (motion switcher): a motion service must run; if none (or another one) runs and
 //!    `driver.motion_service` names one, SelectMode it;
 //! 2. the state stream must flow (with no motion service the sport topics are silent);
@@ -50,6 +51,8 @@ use crate::codec::go2::{
 pub const PERIOD_NS: u64 = 20_000_000;
 /// An answer not received within this is a timeout (the SDK's default, code 3104), ns.
 pub const ANSWER_TIMEOUT_NS: u64 = 1_000_000_000;
+/// The robot's request readers must be discovered within this, ns.
+pub const DISCOVERY_TIMEOUT_NS: u64 = 10_000_000_000;
 /// CheckMode / SelectMode tries before start-up fails.
 pub const SWITCHER_TRIES: u32 = 3;
 /// The state stream must start within this after the motion service runs, ns.
@@ -84,6 +87,11 @@ pub trait SportLink: Send {
     fn recv_response(&mut self) -> Result<Option<(Service, Response)>, LinkError>;
     /// The newest state received since the last call, without blocking.
     fn recv_state(&mut self) -> Result<Option<SportModeState>, LinkError>;
+    /// Whether a reader of `service`'s requests has been discovered (a request written before
+    /// is lost: the topics are volatile).
+    fn request_matched(&mut self, _service: Service) -> bool {
+        true
+    }
 }
 
 impl SportLink for Box<dyn SportLink> {
@@ -95,6 +103,9 @@ impl SportLink for Box<dyn SportLink> {
     }
     fn recv_state(&mut self) -> Result<Option<SportModeState>, LinkError> {
         (**self).recv_state()
+    }
+    fn request_matched(&mut self, service: Service) -> bool {
+        (**self).request_matched(service)
     }
 }
 
@@ -128,11 +139,15 @@ impl<L: SportLink> SportLink for DrySportLink<L> {
     fn recv_state(&mut self) -> Result<Option<SportModeState>, LinkError> {
         self.inner.recv_state()
     }
+    fn request_matched(&mut self, service: Service) -> bool {
+        self.inner.request_matched(service)
+    }
 }
 
 /// Where start-up is.
 #[derive(Debug, Clone, PartialEq)]
 enum Phase {
+    Discover { since_ns: u64 },
     CheckMode { tries: u32 },
     SelectMode { tries: u32 },
     WaitState { since_ns: u64 },
@@ -194,7 +209,7 @@ impl<L: SportLink> Go2Platform<L> {
             motion_service: c.motion_service.clone(),
             heartbeat_timeout_ns: (cfg.safety.heartbeat_timeout_s * 1e9) as u64,
             dry_run: cfg.driver.dry_run,
-            phase: Phase::CheckMode { tries: 0 },
+            phase: Phase::Discover { since_ns: 0 },
             next_id: seed,
             pending: None,
             answer: None,
@@ -313,6 +328,23 @@ impl<L: SportLink> Go2Platform<L> {
     fn start_up(&mut self, now_ns: u64) {
         let answer = self.answer.take();
         match self.phase.clone() {
+            Phase::Discover { since_ns } => {
+                let since_ns = if since_ns == 0 { now_ns.max(1) } else { since_ns };
+                if self.link.request_matched(Service::MotionSwitcher) {
+                    self.phase = Phase::CheckMode { tries: 0 };
+                    self.start_up(now_ns);
+                } else if now_ns.saturating_sub(since_ns) > DISCOVERY_TIMEOUT_NS {
+                    self.fail(
+                        now_ns,
+                        format!(
+                            "no reader of rt/api/motion_switcher/request discovered within {} s (is the robot on driver.interface, in driver.domain_id?)",
+                            DISCOVERY_TIMEOUT_NS / 1_000_000_000
+                        ),
+                    );
+                } else {
+                    self.phase = Phase::Discover { since_ns };
+                }
+            }
             Phase::CheckMode { tries } | Phase::SelectMode { tries } => {
                 let select = matches!(self.phase, Phase::SelectMode { .. });
                 let (api, what) = if select { (API_SELECT_MODE, "SelectMode") } else { (API_CHECK_MODE, "CheckMode") };
@@ -418,7 +450,7 @@ impl<L: SportLink> Go2Platform<L> {
             }
             Phase::Failed { at_ns } => {
                 if now_ns.saturating_sub(at_ns) >= RETRY_NS {
-                    self.phase = Phase::CheckMode { tries: 0 };
+                    self.phase = Phase::Discover { since_ns: 0 };
                 }
             }
             Phase::Ready => {}
@@ -454,7 +486,8 @@ impl<L: SportLink> Platform for Go2Platform<L> {
     }
 
     fn poll(&mut self, now_ns: u64) {
-        loop {
+        // The link hands over the newest state; a few calls at most per cycle.
+        for _ in 0..4 {
             match self.link.recv_state() {
                 Ok(Some(s)) => {
                     self.counters.received += 1;
@@ -573,16 +606,13 @@ impl<L: SportLink> Platform for Go2Platform<L> {
                 std::thread::sleep(std::time::Duration::from_millis(5));
                 let now = clock.now_ns();
                 self.poll(now);
-                match self.answer.take() {
-                    Some((API_STOP_MOVE, code, _)) => {
-                        if code == CODE_OK {
-                            tracing::info!(attempt, "go2: StopMove acknowledged; left in balance stand");
-                        } else {
-                            tracing::error!(code, "go2: StopMove refused at shut-down ({})", code_meaning(code));
-                        }
-                        return;
+                if let Some((API_STOP_MOVE, code, _)) = self.answer.take() {
+                    if code == CODE_OK {
+                        tracing::info!(attempt, "go2: StopMove acknowledged; left in balance stand");
+                    } else {
+                        tracing::error!(code, "go2: StopMove refused at shut-down ({})", code_meaning(code));
                     }
-                    Some(_) | None => {}
+                    return;
                 }
                 if now.saturating_sub(t0) > ANSWER_TIMEOUT_NS || self.dry_run {
                     break;

@@ -128,7 +128,7 @@ impl Go2Robot {
     }
 
     fn standing(&self) -> bool {
-        self.body_height_m >= 0.9 * STAND_HEIGHT_M
+        self.body_height_m >= 0.75 * STAND_HEIGHT_M
     }
 
     /// Handles a sport request at `t_s` (the caller drops it when no service runs).
