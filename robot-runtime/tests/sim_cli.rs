@@ -33,6 +33,8 @@ fn sim_command_lines_parse() {
     assert!(matches!(c.cmd, SimCommand::OdriveSerial { ref opts, .. } if opts.duration_s == Some(2.0)));
     let c = Cli::try_parse_from(["sim", "go1", "--listen", "127.0.0.1:9000", "--state-crc", "plain"]).unwrap();
     assert!(matches!(c.cmd, SimCommand::Go1 { ref state_crc, .. } if state_crc == "plain"));
+    let c = Cli::try_parse_from(["sim", "go2", "--domain-id", "42", "--service", "", "--state-rate-hz", "100"]).unwrap();
+    assert!(matches!(c.cmd, SimCommand::Go2 { domain_id: 42, ref interface, ref service, state_rate_hz, .. } if interface == "lo" && service.is_empty() && state_rate_hz == 100.0));
     assert!(Cli::try_parse_from(["sim", "roomba"]).is_err());
 }
 
