@@ -8,7 +8,8 @@
 //! * [`follower`] — tracks the active plan from odometry (or an external pose) at a fixed rate
 //!   and publishes velocity commands;
 //! * [`drivers`] — platform drivers (ODrive CAN Simple, AgileX CAN v2, ODrive ASCII serial,
-//!   Unitree Go1 high-level UDP) with command watchdogs and odometry;
+//!   Unitree Go1 high-level UDP, Unitree Go2 sport mode over DDS) with command watchdogs and
+//!   odometry;
 //! * [`supervisor`] — starts the three processes, restarts a crashed one, stops the platform
 //!   first on shutdown;
 //! * [`codec`] — pure hardware protocol codecs (bytes in, typed values out);

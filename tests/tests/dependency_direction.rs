@@ -69,3 +69,11 @@ fn host_planner_does_not_depend_on_the_robot_runtime() {
     assert!(d.contains("shared-types") && d.contains("hw-config"), "{d:?}");
     assert_none("host-planner", &d, &["robot-runtime", "iceoryx2", "socketcan"]);
 }
+
+#[test]
+fn dds_is_only_in_the_robot_runtimes_go2_feature() {
+    assert!(deps("robot-runtime", &[]).contains("rustdds"), "the default runtime has the Go2 driver");
+    assert_none("robot-runtime (--no-default-features)", &deps("robot-runtime", &["--no-default-features"]), &["rustdds", "netdev"]);
+    assert_none("host-planner", &deps("host-planner", &[]), &["rustdds", "netdev"]);
+    assert_none("hw-config", &deps("hw-config", &[]), &["rustdds", "netdev"]);
+}
