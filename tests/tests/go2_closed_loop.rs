@@ -2,7 +2,7 @@
 //! own DDS domain) and `dtn-robot up` (gateway, follower, driver) with the `go2` profile; plans
 //! sent with the host library, judged by the simulator's true path. Then kill -9 of the
 //! follower mid-plan: the driver's watchdog must send StopMove, seen on the wire by the
-//! simulator's request log.
+//! simulator's request log; and SIGTERM to the runtime, whose shut-down sends StopMove too.
 //!
 //! Figures (printed as `GO2-FIGURE:` lines, never asserted as maxima but for the issue's
 //! tracking bounds): tracking RMS and final error, the Move rate and its jitter at the robot,
@@ -227,4 +227,16 @@ fn go2_closed_loop_over_dds_and_stopmove_after_a_killed_follower() {
     figure("last Move before StopMove, after the kill (s)", format!("{:.3}", last_move - killed));
     assert!(stop - killed < 2.0, "StopMove {:.3} s after the kill", stop - killed);
     drop(link);
+
+    // 3. SIGTERM to the runtime (what systemd sends): the driver's shut-down sends StopMove.
+    let mut rig = rig;
+    let mut up = rig.up.take().unwrap();
+    let termed = unix_now();
+    assert!(Command::new("kill").args(["-TERM", &up.id().to_string()]).status().unwrap().success());
+    wait_until("dtn-robot up to exit on SIGTERM", Duration::from_secs(30), || up.try_wait().ok().flatten());
+    let stop = wait_until("StopMove after SIGTERM", Duration::from_secs(10), || {
+        std::thread::sleep(Duration::from_millis(1100));
+        requests(&rig.dir.join("requests.csv")).iter().find(|(t, a)| *a == 1003 && *t >= termed).map(|(t, _)| *t)
+    });
+    figure("SIGTERM to dtn-robot up -> StopMove on the wire (s)", format!("{:.3}", stop - termed));
 }
