@@ -19,7 +19,9 @@
 //!   true pose goes to the truth CSV; `SimControl::paused` silences everything,
 //!   `inject_fault` raises `error_code` and stops the robot.
 
-use super::plant::{QuadrupedPlant, SimControl, TruthLog};
+use super::plant::QuadrupedPlant;
+#[cfg(feature = "go2")]
+use super::plant::{SimControl, TruthLog};
 use crate::codec::go2::{
     API_BALANCE_STAND, API_CHECK_MODE, API_DAMP, API_MOVE, API_RECOVERY_STAND, API_RELEASE_MODE, API_SELECT_MODE, API_STAND_DOWN, API_STAND_UP,
     API_STOP_MOVE, CODE_BAD_PARAMETER, CODE_NOT_AVAILABLE, CODE_OK, ImuState, MODE_BALANCE_STAND, MODE_DAMPING, MODE_IDLE, MODE_JOINT_LOCK,
