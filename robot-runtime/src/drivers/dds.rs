@@ -248,3 +248,25 @@ impl SportLink for DdsSportLink {
         Ok(newest)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_interface_is_looked_up_by_name_and_a_missing_one_is_named() {
+        assert!(interface_addrs("lo").unwrap().contains(&IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)));
+        let e = interface_addrs("nope0").unwrap_err();
+        assert!(e.reason.contains("no network interface \"nope0\" (have: ") && e.reason.contains("lo"), "{e}");
+        assert!(participant(1, "nope0").is_err());
+    }
+
+    #[test]
+    fn the_adapter_carries_the_codec_bytes() {
+        let r = Request::new(7, crate::codec::go2::API_MOVE, "{}", true);
+        let body = <Xcdr<Request> as SerializerAdapter<Request>>::to_bytes(&r).unwrap();
+        assert_eq!(&body[..], &r.encode()[4..]);
+        let back: Request = XcdrDecoder.decode_bytes(&body, RepresentationIdentifier::CDR_LE).unwrap();
+        assert_eq!(back, r);
+    }
+}
