@@ -12,7 +12,8 @@ Behaviour (the protocol facts only): CheckMode answers the running service; Stan
 walks for at most 1 s after the last Move; StopMove -> mode 1. State at 100 Hz on
 rt/sportmodestate with `position` integrated from the Moves, starting at a non-zero pose.
 
-Usage: go2_cyclone_robot.py DOMAIN SECONDS (ends early when stdin closes). Prints `READY` when its endpoints exist, one line per
+Usage: go2_cyclone_robot.py DOMAIN SECONDS [ros-layout] (ends early when stdin closes;
+`ros-layout` publishes the state in the ROS 2 .msg layout of the same type name, the trap). Prints `READY` when its endpoints exist, one line per
 request (`REQ <api_id> <noreply> <parameter>`), and `SUMMARY <json>` at the end.
 Run with CYCLONEDDS_URI restricting Cyclone to the loopback interface.
 """
@@ -152,14 +153,49 @@ class SportModeState_(idl.IdlStruct, typename="unitree_go.msg.dds_.SportModeStat
     path_point: types.array[PathPoint_, 10]
 
 
+@dataclass
+@annotate.final
+@annotate.autoid("sequential")
+class IMUStateRos_(idl.IdlStruct, typename="unitree_go.msg.dds_.IMUState_"):
+    quaternion: types.array[types.float32, 4]
+    gyroscope: types.array[types.float32, 3]
+    accelerometer: types.array[types.float32, 3]
+    rpy: types.array[types.float32, 3]
+    temperature: types.int8
+
+
+@dataclass
+@annotate.final
+@annotate.autoid("sequential")
+class SportModeStateRos_(idl.IdlStruct, typename="unitree_go.msg.dds_.SportModeState_"):
+    """The trap: unitree_ros2's .msg of the same name (no path_point, int8 temperature)."""
+
+    stamp: TimeSpec_
+    error_code: types.uint32
+    imu_state: IMUStateRos_
+    mode: types.uint8
+    progress: types.float32
+    gait_type: types.uint8
+    foot_raise_height: types.float32
+    position: types.array[types.float32, 3]
+    body_height: types.float32
+    velocity: types.array[types.float32, 3]
+    yaw_speed: types.float32
+    range_obstacle: types.array[types.float32, 4]
+    foot_force: types.array[types.int16, 4]
+    foot_position_body: types.array[types.float32, 12]
+    foot_speed_body: types.array[types.float32, 12]
+
+
 def main():
     domain, seconds = int(sys.argv[1]), float(sys.argv[2])
+    ros_layout = len(sys.argv) > 3 and sys.argv[3] == "ros-layout"
     dp = DomainParticipant(domain)
     t_req = Topic(dp, "rt/api/sport/request", Request_)
     t_resp = Topic(dp, "rt/api/sport/response", Response_)
     t_sw_req = Topic(dp, "rt/api/motion_switcher/request", Request_)
     t_sw_resp = Topic(dp, "rt/api/motion_switcher/response", Response_)
-    t_state = Topic(dp, "rt/sportmodestate", SportModeState_)
+    t_state = Topic(dp, "rt/sportmodestate", SportModeStateRos_ if ros_layout else SportModeState_)
     # Cyclone's default QoS, as the SDK's ChannelFactory uses it.
     req_r, sw_req_r = DataReader(dp, t_req), DataReader(dp, t_sw_req)
     resp_w, sw_resp_w = DataWriter(dp, t_resp), DataWriter(dp, t_sw_resp)
@@ -236,26 +272,28 @@ def main():
         if now >= next_state:
             next_state += 0.01
             c, s = math.cos(yaw), math.sin(yaw)
-            state_w.write(
-                SportModeState_(
-                    stamp=TimeSpec_(sec=int(now), nanosec=0),
-                    error_code=0,
-                    imu_state=IMUState_(quaternion=[1.0, 0.0, 0.0, 0.0], gyroscope=[0.0, 0.0, vel[2]], accelerometer=[0.0, 0.0, 9.81], rpy=[0.0, 0.0, yaw], temperature=35),
-                    mode=mode,
-                    progress=0.0,
-                    gait_type=1 if mode == 3 else 0,
-                    foot_raise_height=0.08,
-                    position=[x, y, height],
-                    body_height=height,
-                    velocity=[c * vel[0] - s * vel[1], s * vel[0] + c * vel[1], 0.0],
-                    yaw_speed=vel[2],
-                    range_obstacle=[5.0] * 4,
-                    foot_force=[150, 151, 152, 153],
-                    foot_position_body=[0.0] * 12,
-                    foot_speed_body=[0.0] * 12,
-                    path_point=[PathPoint_(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)] * 10,
-                )
+            fields = dict(
+                stamp=TimeSpec_(sec=int(now), nanosec=0),
+                error_code=0,
+                imu_state=IMUState_(quaternion=[1.0, 0.0, 0.0, 0.0], gyroscope=[0.0, 0.0, vel[2]], accelerometer=[0.0, 0.0, 9.81], rpy=[0.0, 0.0, yaw], temperature=35),
+                mode=mode,
+                progress=0.0,
+                gait_type=1 if mode == 3 else 0,
+                foot_raise_height=0.08,
+                position=[x, y, height],
+                body_height=height,
+                velocity=[c * vel[0] - s * vel[1], s * vel[0] + c * vel[1], 0.0],
+                yaw_speed=vel[2],
+                range_obstacle=[5.0] * 4,
+                foot_force=[150, 151, 152, 153],
+                foot_position_body=[0.0] * 12,
+                foot_speed_body=[0.0] * 12,
             )
+            if ros_layout:
+                fields["imu_state"] = IMUStateRos_(**{k: getattr(fields["imu_state"], k) for k in ("quaternion", "gyroscope", "accelerometer", "rpy", "temperature")})
+                state_w.write(SportModeStateRos_(**fields))
+            else:
+                state_w.write(SportModeState_(**fields, path_point=[PathPoint_(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)] * 10))
         time.sleep(0.002)
     summary["final_mode"] = mode
     print("SUMMARY", json.dumps(summary), flush=True)

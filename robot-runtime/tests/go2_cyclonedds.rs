@@ -99,16 +99,16 @@ fn wait_for(what: &str, timeout: Duration, mut cond: impl FnMut() -> bool) -> Du
     panic!("timed out after {timeout:?} waiting for: {what}");
 }
 
-#[test]
-fn go2_driver_interoperates_with_a_cyclone_dds_robot() {
-    if !cyclonedds_available() {
-        return;
-    }
-    let domain = (std::process::id() % 100) as u16 * 2 + 21;
+type Lines = Arc<Mutex<Vec<String>>>;
+
+/// Starts the Cyclone stand-in (`extra`: its mode argument); returns it, its output lines and
+/// the thread reading them, once its endpoints exist.
+fn spawn_robot(domain: u16, extra: &[&str]) -> (std::process::Child, Lines, std::thread::JoinHandle<()>) {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/go2_cyclone_robot.py");
     let mut child = Command::new("python3")
         .arg(&script)
         .args([domain.to_string(), "25".into()])
+        .args(extra)
         .env("CYCLONEDDS_URI", CYCLONE_LOOPBACK)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
@@ -124,8 +124,18 @@ fn go2_driver_interoperates_with_a_cyclone_dds_robot() {
             l2.lock().unwrap().push(line);
         }
     });
+    wait_for("the Cyclone robot's endpoints", Duration::from_secs(30), || lines.lock().unwrap().iter().any(|l| l.starts_with("READY")));
+    (child, lines, reader)
+}
+
+#[test]
+fn go2_driver_interoperates_with_a_cyclone_dds_robot() {
+    if !cyclonedds_available() {
+        return;
+    }
+    let domain = (std::process::id() % 100) as u16 * 2 + 21;
+    let (mut child, lines, reader) = spawn_robot(domain, &[]);
     let has = |prefix: &str| lines.lock().unwrap().iter().any(|l| l.starts_with(prefix));
-    wait_for("the Cyclone robot's endpoints", Duration::from_secs(30), || has("READY"));
 
     let mut cfg = RobotConfig::from_toml_str(profiles::ROBOT_GO2, "go2.toml").unwrap();
     let DriverProtocol::UnitreeGo2Dds(c) = &mut cfg.driver.protocol else { unreachable!() };
@@ -175,4 +185,41 @@ fn go2_driver_interoperates_with_a_cyclone_dds_robot() {
     assert_eq!(v["decode_errors"].as_i64(), Some(0));
     assert!((v["max_vx"].as_f64().unwrap() - 0.3).abs() < 1e-6, "{v}");
     assert_eq!(v["stop_moves"].as_i64(), Some(2), "one StopMove on stale commands, one at shut-down, each answered once");
+}
+
+/// The trap of PROTOCOLS.md: a state writer with the ROS 2 `.msg` layout under the same type
+/// name (no `path_point`, `int8 temperature`). Cyclone matches it to our reader by name (RustDDS
+/// sends no type information), so the codec must refuse the samples: the driver counts them as
+/// errors, never takes the robot for standing, never sends StandUp, and reports why.
+#[test]
+fn go2_driver_refuses_the_ros2_layout_of_sportmodestate() {
+    if !cyclonedds_available() {
+        return;
+    }
+    let domain = (std::process::id() % 100) as u16 * 2 + 23;
+    let (mut child, lines, reader) = spawn_robot(domain, &["ros-layout"]);
+    let mut cfg = RobotConfig::from_toml_str(profiles::ROBOT_GO2, "go2.toml").unwrap();
+    let DriverProtocol::UnitreeGo2Dds(c) = &mut cfg.driver.protocol else { unreachable!() };
+    c.interface = "lo".into();
+    c.domain_id = domain;
+    let ipc = TestIpc::default();
+    let shutdown = Arc::new(AtomicBool::new(false));
+    let (mut ipc2, sd) = (ipc.clone(), Arc::clone(&shutdown));
+    let driver = std::thread::spawn(move || drivers::run(&cfg, &mut ipc2, &MonotonicClock, &sd));
+    ipc.0.lock().unwrap().streaming = Some((0.0, 0.0, 0.0));
+    let last_status = || ipc.0.lock().unwrap().status.last().copied();
+    wait_for("start-up to fail for want of a decodable state", Duration::from_secs(30), || {
+        last_status().is_some_and(|s| s.state() == DriverState::Fault && s.faults().contains(shared_types::faults::Faults::CONTROLLER_ERROR))
+    });
+    let st = last_status().unwrap();
+    println!("ROS-layout state: {} undecodable samples counted, faults {}", st.io_errors, st.faults());
+    assert!(st.io_errors > 10, "the samples were refused: {st:?}");
+    assert!(ipc.0.lock().unwrap().odom.is_empty(), "no odometry from misread samples");
+    assert!(lines.lock().unwrap().iter().any(|l| l.starts_with("REQ 1001 ")), "CheckMode went through");
+    assert!(!lines.lock().unwrap().iter().any(|l| l.starts_with("REQ 1004 ")), "no StandUp without a state");
+    shutdown.store(true, Ordering::SeqCst);
+    assert!(driver.join().unwrap().is_ok());
+    drop(child.stdin.take());
+    reader.join().unwrap();
+    let _ = child.wait();
 }

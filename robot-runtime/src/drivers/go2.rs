@@ -193,6 +193,8 @@ pub struct Go2Platform<L: SportLink> {
     pub stop_moves_acknowledged: u64,
     /// Moves sent.
     pub moves_sent: u64,
+    /// State samples that did not decode.
+    pub state_decode_errors: u64,
 }
 
 impl<L: SportLink> Go2Platform<L> {
@@ -225,6 +227,7 @@ impl<L: SportLink> Go2Platform<L> {
             stop_moves_sent: 0,
             stop_moves_acknowledged: 0,
             moves_sent: 0,
+            state_decode_errors: 0,
         })
     }
 
@@ -404,7 +407,15 @@ impl<L: SportLink> Go2Platform<L> {
                         }
                     }
                 } else if now_ns.saturating_sub(since_ns) > STATE_WAIT_NS {
-                    self.fail(now_ns, format!("no SportModeState on rt/sportmodestate within {} s", STATE_WAIT_NS / 1_000_000_000));
+                    let why = if self.state_decode_errors > 0 {
+                        format!(
+                            "; {} samples on it did not decode as the SDK's layout (a writer with the ROS 2 .msg layout, without path_point?)",
+                            self.state_decode_errors
+                        )
+                    } else {
+                        String::new()
+                    };
+                    self.fail(now_ns, format!("no SportModeState on rt/sportmodestate within {} s{why}", STATE_WAIT_NS / 1_000_000_000));
                 }
             }
             Phase::StandUp { since_ns } => {
@@ -496,7 +507,10 @@ impl<L: SportLink> Platform for Go2Platform<L> {
                 Ok(None) => break,
                 Err(e) => {
                     self.counters.io_errors += 1;
-                    tracing::debug!(error = %e, "go2: state not decoded");
+                    self.state_decode_errors += 1;
+                    if self.state_decode_errors == 1 {
+                        tracing::warn!(error = %e, "go2: SportModeState not decoded (check the type layout)");
+                    }
                     break;
                 }
             }
