@@ -38,6 +38,10 @@ pub struct DemoArgs {
     /// plan (executed.csv, executed_vs_plan.png, report.json's "execution").
     #[arg(long)]
     pub execute: bool,
+    /// With --execute on a quadruped example: the simulated robot, `go1` (Unitree Go1 UDP) or
+    /// `go2` (Unitree Go2 sport service over DDS).
+    #[arg(long, default_value = "go1", value_parser = ["go1", "go2"])]
+    pub quadruped: String,
     /// The detector's model and runtime.
     #[command(flatten)]
     pub runtime: ModelArgs,
@@ -123,7 +127,11 @@ fn execute(a: &DemoArgs, robot_file: &Path, mut outcome: ExtractOutcome) -> Exit
             eprintln!("{m}");
         }
     };
-    let report = match execute_plan(&outcome.plan, robot_file, &robot, &a.out, &ExecuteConfig::new(bin), &mut progress) {
+    let mut ecfg = ExecuteConfig::new(bin);
+    if a.quadruped == "go2" {
+        ecfg.quadruped = host_planner::execute::QuadrupedSim::Go2;
+    }
+    let report = match execute_plan(&outcome.plan, robot_file, &robot, &a.out, &ecfg, &mut progress) {
         Ok(r) => r,
         Err(e) => return fail(a.json, exit_code::EXECUTION_FAILED, &format!("execute: {e}")),
     };

@@ -298,7 +298,7 @@ fn run_trial(req: &EvalRequest<'_>, s: &ScenarioDir, t: u32) -> Result<Trial, Ev
     trial.plan_path = score::planned_path(&plan);
     let t1 = Instant::now();
     let executed = (|| {
-        let rig = rig::Rig::build(&s.dir.join("robot.toml"), &s.robot, &folder)?;
+        let rig = rig::Rig::build(&s.dir.join("robot.toml"), &s.robot, &folder, req.execute.quadruped)?;
         let ran = run::run(&rig, &plan, &req.execute, &mut |_| {})?;
         let scored = score::score(&plan, &ran, &rig.truth_csv)?;
         Ok::<_, crate::execute::ExecuteError>((ran, scored))

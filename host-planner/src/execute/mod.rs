@@ -152,12 +152,24 @@ pub struct ExecuteConfig {
     pub run_factor: f64,
     /// Seed of the simulator's noise.
     pub seed: u64,
+    /// Which simulator a quadruped runs on (a robot file with the Go2 driver always runs Go2).
+    pub quadruped: QuadrupedSim,
+}
+
+/// The simulated quadruped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum QuadrupedSim {
+    /// Unitree Go1 high-level UDP (`dtn-robot sim go1`).
+    #[default]
+    Go1,
+    /// Unitree Go2 sport service over DDS on loopback (`dtn-robot sim go2`).
+    Go2,
 }
 
 impl ExecuteConfig {
     /// Defaults for `dtn_robot`: generous timeouts (a loaded machine must not make it fail).
     pub fn new(dtn_robot: PathBuf) -> Self {
-        Self { dtn_robot, startup_timeout_s: 60.0, min_run_s: 60.0, run_factor: 4.0, seed: 1 }
+        Self { dtn_robot, startup_timeout_s: 60.0, min_run_s: 60.0, run_factor: 4.0, seed: 1, quadruped: QuadrupedSim::Go1 }
     }
 }
 
@@ -191,7 +203,7 @@ impl ExecutionReport {
 
 /// Runs `plan` on a simulated robot (see the module doc); writes into `out`.
 pub fn execute_plan(plan: &Plan, robot_file: &Path, robot: &RobotConfig, out: &Path, cfg: &ExecuteConfig, progress: &mut dyn FnMut(&str)) -> Result<ExecutionReport, ExecuteError> {
-    let rig = rig::Rig::build(robot_file, robot, out)?;
+    let rig = rig::Rig::build(robot_file, robot, out, cfg.quadruped)?;
     let ran = run::run(&rig, plan, cfg, progress)?;
     let scored = score::score(plan, &ran, &rig.truth_csv)?;
     let simulator = rig.simulator.describe().to_string();

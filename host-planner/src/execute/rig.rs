@@ -10,7 +10,8 @@
 //! [`MIN_SIM_TIMEOUT_S`] (a shared desktop is not the robot's computer and a scheduling hiccup
 //! must not fault the run). Its driver talks to the simulator over a link that needs no CAN
 //! interface: a quadruped keeps its Unitree Go1 high-level UDP driver (`dtn-robot sim go1` on a
-//! loopback port); a differential drive gets the closest such option, the same ODrive
+//! loopback port), or runs the Go2 sport service over DDS (`dtn-robot sim go2` on `lo`, a domain
+//! of the run's own) when its robot file has the Go2 driver or the caller asks for it; a differential drive gets the closest such option, the same ODrive
 //! controller over its serial ASCII protocol on a pseudo-terminal (`dtn-robot sim
 //! odrive-serial`) — its CAN driver would need vcan.
 
@@ -18,10 +19,10 @@ use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
 use hw_config::edit::{EditError, TomlEdit};
-use hw_config::robot::{DriverConfig, DriverProtocol, Go1StateCrc, OdriveSerial, RobotKind, UnitreeGo1Udp};
+use hw_config::robot::{DriverConfig, DriverProtocol, Go1StateCrc, OdriveSerial, RobotKind, UnitreeGo1Udp, UnitreeGo2Dds};
 use hw_config::RobotConfig;
 
-use super::{io, ExecuteError};
+use super::{io, ExecuteError, QuadrupedSim};
 
 /// The simulator that runs the robot.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -30,6 +31,11 @@ pub enum Simulator {
     Go1 {
         /// The simulator's UDP address.
         listen: SocketAddr,
+    },
+    /// `dtn-robot sim go2 --interface lo --domain-id N`.
+    Go2 {
+        /// The DDS domain of this run.
+        domain_id: u16,
     },
     /// `dtn-robot sim odrive-serial --link PATH`.
     OdriveSerial {
@@ -43,6 +49,7 @@ impl Simulator {
     pub fn describe(&self) -> &'static str {
         match self {
             Self::Go1 { .. } => "go1: the Unitree Go1 high-level UDP simulator on loopback (the quadruped's own protocol)",
+            Self::Go2 { .. } => "go2: the Unitree Go2 sport-service simulator over DDS on loopback (a DDS domain of the run's own)",
             Self::OdriveSerial { .. } => {
                 "odrive-serial: the ODrive ASCII-protocol simulator on a pseudo-terminal (the closest option without a CAN interface; the robot file's \
                  ODrive CAN driver would need vcan)"
@@ -113,7 +120,7 @@ pub fn loopback_text(original: &str, driver: &DriverConfig, listen: &str, key_fi
 impl Rig {
     /// Makes the run's folder under `out`, the key, the loopback robot file (loaded back to
     /// validate it).
-    pub fn build(robot_file: &Path, robot: &RobotConfig, out: &Path) -> Result<Self, ExecuteError> {
+    pub fn build(robot_file: &Path, robot: &RobotConfig, out: &Path, quadruped: QuadrupedSim) -> Result<Self, ExecuteError> {
         let dir = out.join("execute");
         std::fs::create_dir_all(&dir).map_err(io(format!("creating {}", dir.display())))?;
         let dir = dir.canonicalize().map_err(io(format!("resolving {}", dir.display())))?;
@@ -121,7 +128,14 @@ impl Rig {
         let key_file = dir.join("robot.key");
         hw_config::key::write_key_file(&key_file, &random_key_hex()?).map_err(io(format!("writing {}", key_file.display())))?;
         let listen = format!("127.0.0.1:{}", free_tcp_port()?);
+        let go2 = quadruped == QuadrupedSim::Go2 || matches!(robot.driver.protocol, DriverProtocol::UnitreeGo2Dds(_));
         let (simulator, protocol) = match robot.kind {
+            RobotKind::Quadruped if go2 => {
+                // A DDS domain of this run's own: other DDS programs on the host use 0.
+                let domain_id = (std::process::id() % 100) as u16 * 2 + 30;
+                let c = UnitreeGo2Dds { interface: "lo".into(), domain_id, motion_service: Some("mcf".into()) };
+                (Simulator::Go2 { domain_id }, DriverProtocol::UnitreeGo2Dds(c))
+            }
             RobotKind::Quadruped => {
                 let (sim_port, local_port) = (free_udp_port()?, free_udp_port()?);
                 let sim = loopback(sim_port);

@@ -171,6 +171,7 @@ fn start(rig: &Rig, cfg: &ExecuteConfig, start_deadline: Instant, progress: &mut
     sim_cmd.arg("sim");
     match &rig.simulator {
         Simulator::Go1 { listen } => sim_cmd.args(["go1", "--listen", &listen.to_string()]),
+        Simulator::Go2 { domain_id } => sim_cmd.args(["go2", "--interface", "lo", "--domain-id", &domain_id.to_string()]),
         Simulator::OdriveSerial { link } => sim_cmd.args(["odrive-serial", "--link"]).arg(link),
     };
     sim_cmd.arg("--robot").arg(&rig.robot_file).arg("--truth-csv").arg(&rig.truth_csv).args(["--seed", &cfg.seed.to_string()]);
