@@ -1018,3 +1018,45 @@ fn conformance_go2_over_dds_on_loopback() {
         controller_fault: Some(Faults::CONTROLLER_ERROR),
     });
 }
+
+/// The closed loops over a faulted link for the Go2 too: answers and states late, lost,
+/// duplicated and reordered between the DDS reader and the driver (`FaultySport`), a DDS domain
+/// per run.
+#[cfg(feature = "go2")]
+#[test]
+fn faulted_link_go2() {
+    let cfg = load(profiles::ROBOT_GO2, "go2.toml");
+    let c2 = cfg.clone();
+    let mut run = 0u16;
+    faulted_closed_loops("go2", &cfg, OdometryModel::Drifting, move |spec, ipc| {
+        run += 1;
+        let domain = go2_domain(2 + 2 * run);
+        let mut cfg = c2.clone();
+        let DriverProtocol::UnitreeGo2Dds(c) = &mut cfg.driver.protocol else { unreachable!() };
+        c.interface = "lo".into();
+        c.domain_id = domain;
+        let sim_ctl = SimControl::new();
+        let mut robot = robot_runtime::sim::go2::Go2Robot::new(cfg.limits.max_accel_m_s2, 7, "mcf");
+        let opts = robot_runtime::sim::go2::Go2SimOptions {
+            domain_id: domain,
+            interface: "lo".into(),
+            service: "mcf".into(),
+            state_rate_hz: 500.0,
+            requests_csv: None,
+        };
+        let ctl = Arc::clone(&sim_ctl);
+        let sim_thread = spawn_sim((), move |()| {
+            let mut log = TruthLog::create(None, 0.01).unwrap();
+            robot_runtime::sim::go2::run(&mut robot, &opts, &MonotonicClock, &ctl, &mut log).unwrap();
+        });
+        let shutdown = Arc::new(AtomicBool::new(false));
+        let (mut ipc, sd) = (ipc.clone(), Arc::clone(&shutdown));
+        let driver = std::thread::spawn(move || {
+            let link = robot_runtime::drivers::dds::DdsSportLink::open(domain, "lo").unwrap();
+            let link = robot_runtime::sim::fault_link::FaultySport::new(link, spec, clock_arc());
+            let p = drivers::go2::Go2Platform::new(&cfg, link).unwrap();
+            drivers::platform::run_platform(&cfg, p, &mut ipc, &MonotonicClock, &sd)
+        });
+        (sim_ctl, shutdown, driver, sim_thread)
+    });
+}

@@ -291,6 +291,58 @@ impl<L: GaitLink> GaitLink for FaultyGait<L> {
     }
 }
 
+/// A Go2 [`crate::drivers::go2::SportLink`] whose *received* answers and states are faulted
+/// (wrap the driver's end: DDS has no simulator-side byte stream to wrap). Answers and states
+/// go through queues of their own (the state's seed is the spec's plus one).
+pub struct FaultySport<L: crate::drivers::go2::SportLink> {
+    inner: L,
+    clock: Arc<dyn Clock>,
+    answers: FaultQueue<(crate::drivers::go2::Service, crate::codec::go2::Response)>,
+    states: FaultQueue<crate::codec::go2::SportModeState>,
+}
+
+impl<L: crate::drivers::go2::SportLink> FaultySport<L> {
+    /// Wraps `inner`.
+    pub fn new(inner: L, spec: FaultSpec, clock: Arc<dyn Clock>) -> Self {
+        let states = FaultQueue::new(FaultSpec { seed: spec.seed.wrapping_add(1), ..spec });
+        Self { inner, clock, answers: FaultQueue::new(spec), states }
+    }
+
+    /// What was done to the answers and to the states so far.
+    pub fn counts(&self) -> (FaultCounts, FaultCounts) {
+        (self.answers.counts, self.states.counts)
+    }
+}
+
+impl<L: crate::drivers::go2::SportLink> crate::drivers::go2::SportLink for FaultySport<L> {
+    fn send(&mut self, service: crate::drivers::go2::Service, request: &crate::codec::go2::Request) -> Result<(), LinkError> {
+        self.inner.send(service, request)
+    }
+
+    fn recv_response(&mut self) -> Result<Option<(crate::drivers::go2::Service, crate::codec::go2::Response)>, LinkError> {
+        while let Some(a) = self.inner.recv_response()? {
+            self.answers.push(self.clock.now_ns(), a);
+        }
+        Ok(self.answers.pop_due(self.clock.now_ns()))
+    }
+
+    fn recv_state(&mut self) -> Result<Option<crate::codec::go2::SportModeState>, LinkError> {
+        if let Some(s) = self.inner.recv_state()? {
+            self.states.push(self.clock.now_ns(), s);
+        }
+        let now = self.clock.now_ns();
+        let mut newest = None;
+        while let Some(s) = self.states.pop_due(now) {
+            newest = Some(s);
+        }
+        Ok(newest)
+    }
+
+    fn request_matched(&mut self, service: crate::drivers::go2::Service) -> bool {
+        self.inner.request_matched(service)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
