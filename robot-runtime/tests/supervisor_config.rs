@@ -120,7 +120,7 @@ fn loopback_go1_file(dir: &std::path::Path, key_file: &str) -> std::path::PathBu
 fn check_config_into_a_closed_pipe_does_not_panic() {
     let dir = std::env::temp_dir().join(format!("dtn-epipe-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("robot.key"), "00112233445566778899aabbccddeeff").unwrap();
+    hw_config::key::write_key_file(&dir.join("robot.key"), "00112233445566778899aabbccddeeff").unwrap();
     let robot = loopback_go1_file(&dir, "robot.key");
     // A pipe whose reading end is closed before the child writes a byte.
     let (reader, writer) = std::io::pipe().unwrap();
