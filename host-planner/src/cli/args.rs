@@ -65,6 +65,41 @@ pub struct ModelArgs {
     pub provider: String,
 }
 
+/// The refiner and dreamer backends by name with their options (`plan`, `eval`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct BackendArgs {
+    /// Refiner backend: builtin (offline) or openai (a VLM server; see --refiner-opt).
+    #[arg(long, default_value = "builtin")]
+    pub refiner: String,
+    /// Refiner setting `key=value` (repeatable), e.g. base_url=http://gpu:8000/v1.
+    #[arg(long = "refiner-opt", value_name = "KEY=VALUE")]
+    pub refiner_opts: Vec<String>,
+    /// Dreamer backend: builtin (offline), cosmos (a local Cosmos-Predict 2.5 checkout) or
+    /// cosmos-http (a NIM-style server).
+    #[arg(long, default_value = "builtin")]
+    pub dreamer: String,
+    /// Dreamer setting `key=value` (repeatable).
+    #[arg(long = "dreamer-opt", value_name = "KEY=VALUE")]
+    pub dreamer_opts: Vec<String>,
+}
+
+impl BackendArgs {
+    /// The built-in refiner and dreamer.
+    pub fn builtin() -> Self {
+        Self { refiner: "builtin".into(), refiner_opts: Vec::new(), dreamer: "builtin".into(), dreamer_opts: Vec::new() }
+    }
+
+    /// The refiner's choice.
+    pub fn refiner(&self) -> host_planner::pipeline::from_scene::BackendChoice<'_> {
+        host_planner::pipeline::from_scene::BackendChoice { name: &self.refiner, options: &self.refiner_opts }
+    }
+
+    /// The dreamer's choice.
+    pub fn dreamer(&self) -> host_planner::pipeline::from_scene::BackendChoice<'_> {
+        host_planner::pipeline::from_scene::BackendChoice { name: &self.dreamer, options: &self.dreamer_opts }
+    }
+}
+
 /// Detector options shared by `plan` and `extract`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct DetectorArgs {

@@ -15,7 +15,7 @@ use host_planner::pipeline::{exit_code, ExtractOutcome};
 use hw_config::RobotConfig;
 use serde_json::json;
 
-use super::args::{DetectorArgs, ExtractionArgs, MethodArg, ModelArgs};
+use super::args::{BackendArgs, DetectorArgs, ExtractionArgs, MethodArg, ModelArgs};
 use super::output::{fail, print_outcome};
 use super::plan::{plan, PlanArgs};
 
@@ -80,10 +80,7 @@ fn plan_args(a: &DemoArgs) -> Result<PlanArgs, (u8, String)> {
         prompt,
         robot: dir.join("robot.toml"),
         camera: dir.join("camera.toml"),
-        refiner: "builtin".into(),
-        refiner_opts: Vec::new(),
-        dreamer: "builtin".into(),
-        dreamer_opts: Vec::new(),
+        backends: BackendArgs::builtin(),
         seed: 0,
         dreams: 1,
         // The built-in dreamer is cheap and deterministic: the demo always runs it.
@@ -112,6 +109,21 @@ pub fn run(a: &DemoArgs) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// Runs `plan` on the simulator of `robot_file`'s kind with the real runtime (`dtn-robot`),
+/// writing into `out`: the execution's report, or the exit after printing why it failed.
+pub fn simulate(plan: &shared_types::planner_to_robot::Plan, robot_file: &Path, out: &Path, json: bool, quadruped: host_planner::execute::QuadrupedSim) -> Result<host_planner::execute::ExecutionReport, ExitCode> {
+    let robot = RobotConfig::load(robot_file).map_err(|e| fail(json, exit_code::BAD_INPUT, &e.to_string()))?;
+    let bin = find_dtn_robot().map_err(|e| fail(json, exit_code::EXECUTION_FAILED, &e.to_string()))?;
+    let mut progress = |m: &str| {
+        if !json {
+            eprintln!("{m}");
+        }
+    };
+    let mut ecfg = ExecuteConfig::new(bin);
+    ecfg.quadruped = quadruped;
+    execute_plan(plan, robot_file, &robot, out, &ecfg, &mut progress).map_err(|e| fail(json, exit_code::EXECUTION_FAILED, &format!("execute: {e}")))
+}
+
 /// `demo --execute`: the plan just made, on a simulated robot; report.json gains `execution`.
 fn execute(a: &DemoArgs, robot_file: &Path, mut outcome: ExtractOutcome) -> ExitCode {
     // The plan as written to plan.json and read back, exactly what `dreamtonav send` would send.
@@ -121,27 +133,10 @@ fn execute(a: &DemoArgs, robot_file: &Path, mut outcome: ExtractOutcome) -> Exit
         Ok(p) => p,
         Err(e) => return fail(a.json, exit_code::INTERNAL, &e.to_string()),
     };
-    let robot = match RobotConfig::load(robot_file) {
+    let quadruped = if a.quadruped == "go2" { host_planner::execute::QuadrupedSim::Go2 } else { host_planner::execute::QuadrupedSim::Go1 };
+    let report = match simulate(&plan, robot_file, &a.out, a.json, quadruped) {
         Ok(r) => r,
-        Err(e) => return fail(a.json, exit_code::BAD_INPUT, &e.to_string()),
-    };
-    let bin = match find_dtn_robot() {
-        Ok(b) => b,
-        Err(e) => return fail(a.json, exit_code::EXECUTION_FAILED, &e.to_string()),
-    };
-    let json_out = a.json;
-    let mut progress = |m: &str| {
-        if !json_out {
-            eprintln!("{m}");
-        }
-    };
-    let mut ecfg = ExecuteConfig::new(bin);
-    if a.quadruped == "go2" {
-        ecfg.quadruped = host_planner::execute::QuadrupedSim::Go2;
-    }
-    let report = match execute_plan(&plan, robot_file, &robot, &a.out, &ecfg, &mut progress) {
-        Ok(r) => r,
-        Err(e) => return fail(a.json, exit_code::EXECUTION_FAILED, &format!("execute: {e}")),
+        Err(code) => return code,
     };
     outcome.report.execution = Some(report.clone());
     if let Err(e) = outcome.report.write(&a.out.join("report.json")) {

@@ -11,15 +11,14 @@ use std::process::ExitCode;
 
 use host_planner::camera_motion::CameraMotionConfig;
 use host_planner::eval::{load_scenarios, run_eval, EvalError, EvalRequest};
-use host_planner::execute::{execute_plan, find_dtn_robot, ExecuteConfig};
+use host_planner::execute::{find_dtn_robot, ExecuteConfig};
 use host_planner::link::plan_file::PlanFile;
 use host_planner::pipeline::exit_code;
-use host_planner::pipeline::from_scene::{BackendChoice, ExtractSettings};
+use host_planner::pipeline::from_scene::ExtractSettings;
 use host_planner::trajectory::TrajectoryConfig;
-use hw_config::RobotConfig;
 use serde_json::json;
 
-use super::args::{DetectorArgs, ExtractionArgs};
+use super::args::{BackendArgs, DetectorArgs, ExtractionArgs};
 use super::output::{fail, note, now_ms, signal_cancel_token};
 
 /// `dreamtonav eval`.
@@ -31,18 +30,9 @@ pub struct EvalArgs {
     /// Trials per scenario (trial t dreams with seed t).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub trials_per_scenario: u32,
-    /// Refiner backend (as for `plan`).
-    #[arg(long, default_value = "builtin")]
-    pub refiner: String,
-    /// Refiner setting `key=value` (repeatable).
-    #[arg(long = "refiner-opt", value_name = "KEY=VALUE")]
-    pub refiner_opts: Vec<String>,
-    /// Dreamer backend (as for `plan`).
-    #[arg(long, default_value = "builtin")]
-    pub dreamer: String,
-    /// Dreamer setting `key=value` (repeatable).
-    #[arg(long = "dreamer-opt", value_name = "KEY=VALUE")]
-    pub dreamer_opts: Vec<String>,
+    /// The refiner and dreamer (as for `plan`).
+    #[command(flatten)]
+    pub backends: BackendArgs,
     /// Dream candidates per trial (as `plan --dreams`).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
     pub dreams: u32,
@@ -83,8 +73,8 @@ pub fn run(a: &EvalArgs) -> ExitCode {
     let result = run_eval(EvalRequest {
         scenarios: &scenarios,
         trials: a.trials_per_scenario,
-        refiner: BackendChoice { name: &a.refiner, options: &a.refiner_opts },
-        dreamer: BackendChoice { name: &a.dreamer, options: &a.dreamer_opts },
+        refiner: a.backends.refiner(),
+        dreamer: a.backends.dreamer(),
         dreams: a.dreams,
         detector,
         settings: ExtractSettings {
@@ -143,26 +133,14 @@ pub fn execute(a: &ExecuteArgs) -> ExitCode {
         Ok(p) => p,
         Err(e) => return fail(a.json, exit_code::BAD_INPUT, &e.to_string()),
     };
-    let robot = match RobotConfig::load(&a.robot) {
-        Ok(r) => r,
-        Err(e) => return fail(a.json, exit_code::BAD_INPUT, &e.to_string()),
-    };
-    let bin = match find_dtn_robot() {
-        Ok(b) => b,
-        Err(e) => return fail(a.json, exit_code::EXECUTION_FAILED, &e.to_string()),
-    };
-    let json_out = a.json;
-    let mut progress = |m: &str| {
-        if !json_out {
-            eprintln!("{m}");
-        }
-    };
     if let Err(e) = std::fs::create_dir_all(&a.out) {
         return fail(a.json, exit_code::OUTPUT_FAILED, &format!("{}: {e}", a.out.display()));
     }
-    let report = match execute_plan(&plan, &a.robot, &robot, &a.out, &ExecuteConfig::new(bin), &mut progress) {
+    // A quadruped robot file runs on the Go1 simulator (its [driver] is replaced), as for demo.
+    let quadruped = host_planner::execute::QuadrupedSim::Go1;
+    let report = match super::demo::simulate(&plan, &a.robot, &a.out, a.json, quadruped) {
         Ok(r) => r,
-        Err(e) => return fail(a.json, exit_code::EXECUTION_FAILED, &format!("execute: {e}")),
+        Err(code) => return code,
     };
     let reached = report.reached();
     if a.json {

@@ -10,11 +10,11 @@ use std::process::ExitCode;
 
 use host_planner::camera_motion::CameraMotionConfig;
 use host_planner::dream::cache::DreamCache;
-use host_planner::pipeline::from_scene::{plan_from_scene, BackendChoice, ExtractSettings, PlanRequest};
+use host_planner::pipeline::from_scene::{plan_from_scene, ExtractSettings, PlanRequest};
 use host_planner::pipeline::{exit_code, ExtractOutcome};
 use host_planner::trajectory::TrajectoryConfig;
 
-use super::args::{DetectorArgs, ExtractionArgs};
+use super::args::{BackendArgs, DetectorArgs, ExtractionArgs};
 use super::extract::load_robot_and_camera;
 use super::output::{fail, note, now_ms, print_outcome, signal_cancel_token, Progress};
 
@@ -33,19 +33,9 @@ pub struct PlanArgs {
     /// The camera that took the scene image (TOML).
     #[arg(long, value_name = "CAMERA.toml")]
     pub camera: PathBuf,
-    /// Refiner backend: builtin (offline) or openai (a VLM server; see --refiner-opt).
-    #[arg(long, default_value = "builtin")]
-    pub refiner: String,
-    /// Refiner setting `key=value` (repeatable), e.g. base_url=http://gpu:8000/v1.
-    #[arg(long = "refiner-opt", value_name = "KEY=VALUE")]
-    pub refiner_opts: Vec<String>,
-    /// Dreamer backend: builtin (offline), cosmos (a local Cosmos-Predict 2.5 checkout) or
-    /// cosmos-http (a NIM-style server).
-    #[arg(long, default_value = "builtin")]
-    pub dreamer: String,
-    /// Dreamer setting `key=value` (repeatable).
-    #[arg(long = "dreamer-opt", value_name = "KEY=VALUE")]
-    pub dreamer_opts: Vec<String>,
+    /// The refiner and dreamer.
+    #[command(flatten)]
+    pub backends: BackendArgs,
     /// Generation seed (candidate k of --dreams uses SEED + k).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -85,8 +75,8 @@ pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
         robot: &robot,
         camera_file: &a.camera,
         camera: &camera,
-        refiner: BackendChoice { name: &a.refiner, options: &a.refiner_opts },
-        dreamer: BackendChoice { name: &a.dreamer, options: &a.dreamer_opts },
+        refiner: a.backends.refiner(),
+        dreamer: a.backends.dreamer(),
         dream_cache: a.cache_dir.clone().or_else(DreamCache::default_dir),
         refresh_cache: a.no_cache,
         seed: a.seed,
