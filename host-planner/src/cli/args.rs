@@ -152,6 +152,22 @@ pub struct ExtractionArgs {
     pub json: bool,
 }
 
+impl ExtractionArgs {
+    /// The extraction's settings these options describe (`plan`, `eval`), with the plan's id
+    /// from its creation time.
+    pub fn settings(&self, created_unix_ms: u64) -> host_planner::pipeline::from_scene::ExtractSettings {
+        host_planner::pipeline::from_scene::ExtractSettings {
+            trajectory: host_planner::trajectory::TrajectoryConfig { method: self.method.into(), max_gap_frames: self.max_gap_frames, ..Default::default() },
+            camera_motion: host_planner::camera_motion::CameraMotionConfig::default(),
+            annotate_video: !self.no_video,
+            speed_m_s: self.speed_m_s,
+            goal_tolerance_m: self.goal_tolerance_m,
+            plan_id: (created_unix_ms / 1000) as u32,
+            created_unix_ms,
+        }
+    }
+}
+
 /// `--method` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum MethodArg {

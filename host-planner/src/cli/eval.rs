@@ -9,13 +9,10 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use host_planner::camera_motion::CameraMotionConfig;
 use host_planner::eval::{load_scenarios, run_eval, EvalError, EvalRequest};
 use host_planner::execute::{find_dtn_robot, ExecuteConfig};
 use host_planner::link::plan_file::PlanFile;
 use host_planner::pipeline::exit_code;
-use host_planner::pipeline::from_scene::ExtractSettings;
-use host_planner::trajectory::TrajectoryConfig;
 use serde_json::json;
 
 use super::args::{BackendArgs, DetectorArgs, ExtractionArgs};
@@ -77,15 +74,7 @@ pub fn run(a: &EvalArgs) -> ExitCode {
         dreamer: a.backends.dreamer(),
         dreams: a.dreams,
         detector,
-        settings: ExtractSettings {
-            trajectory: TrajectoryConfig { method: e.method.into(), max_gap_frames: e.max_gap_frames, ..TrajectoryConfig::default() },
-            camera_motion: CameraMotionConfig::default(),
-            annotate_video: !e.no_video,
-            speed_m_s: e.speed_m_s,
-            goal_tolerance_m: e.goal_tolerance_m,
-            plan_id: (created_unix_ms / 1000) as u32,
-            created_unix_ms,
-        },
+        settings: e.settings(created_unix_ms),
         thresholds: host_planner::verify::Thresholds::default(),
         execute: ExecuteConfig::new(bin),
         out: &a.out,

@@ -8,11 +8,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use host_planner::camera_motion::CameraMotionConfig;
 use host_planner::dream::cache::DreamCache;
-use host_planner::pipeline::from_scene::{plan_from_scene, ExtractSettings, PlanRequest};
+use host_planner::pipeline::from_scene::{plan_from_scene, PlanRequest};
 use host_planner::pipeline::{exit_code, ExtractOutcome};
-use host_planner::trajectory::TrajectoryConfig;
 
 use super::args::{BackendArgs, DetectorArgs, ExtractionArgs};
 use super::extract::load_robot_and_camera;
@@ -84,15 +82,7 @@ pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
         thresholds: host_planner::verify::Thresholds::default(),
         detector,
         boxes: a.detector.boxes.clone(),
-        settings: ExtractSettings {
-            trajectory: TrajectoryConfig { method: e.method.into(), max_gap_frames: e.max_gap_frames, ..TrajectoryConfig::default() },
-            camera_motion: CameraMotionConfig::default(),
-            annotate_video: !e.no_video,
-            speed_m_s: e.speed_m_s,
-            goal_tolerance_m: e.goal_tolerance_m,
-            plan_id: (created_unix_ms / 1000) as u32,
-            created_unix_ms,
-        },
+        settings: e.settings(created_unix_ms),
         out: &a.out,
         cancel: &cancel,
         progress: &mut |stage, done, total| progress.stage(stage, done, total),
