@@ -1,4 +1,4 @@
-"""Synthetic scene renderer for DreamToNav's robot detector (pybullet, CPU TinyRenderer).
+"""Synthetic scene renderer for DreamToNav's robot detector (pybullet: CPU TinyRenderer, or OpenGL via EGL after ``use_opengl()``).
 
 Reusable module: the detector's dataset generator (`make_dataset.py`) uses it, and so can the
 example scenes (render a `scene.png` with a camera file's intrinsics and mount).
@@ -145,6 +145,26 @@ class _Session:
 
 _SESSION: Optional[_Session] = None
 _HIDDEN_Z = -500.0
+# Which pybullet renderer draws the images: the CPU TinyRenderer (the default; it made the shipped
+# examples and the detector's training set) or, after `use_opengl()`, Mesa's OpenGL through the EGL
+# plugin (another rasteriser, lighting model and shadow map: what the unseen-style test sets use).
+_RENDERER = p.ER_TINY_RENDERER
+
+
+def use_opengl() -> None:
+    """Render with OpenGL through pybullet's EGL plugin (headless Mesa llvmpipe works) instead of
+    TinyRenderer. Call once, before the first render. Raises RuntimeError if the plugin cannot load."""
+    global _RENDERER
+    import pkgutil
+
+    sess = _session()
+    loader = pkgutil.get_loader("eglRenderer")
+    if loader is None:
+        raise RuntimeError("pybullet's eglRenderer plugin is not installed")
+    plugin = p.loadPlugin(loader.get_filename(), "_eglRendererPlugin", physicsClientId=sess.client)
+    if plugin < 0:
+        raise RuntimeError("pybullet could not load the EGL renderer plugin (is Mesa's libEGL installed?)")
+    _RENDERER = p.ER_BULLET_HARDWARE_OPENGL
 
 
 def _session() -> _Session:
@@ -310,7 +330,7 @@ def _render(sess: _Session, k: Intrinsics, view: list, proj: list, light: Lighti
         k.width, k.height, viewMatrix=view, projectionMatrix=proj,
         lightDirection=list(light.direction), lightColor=list(light.color),
         lightAmbientCoeff=light.ambient, lightDiffuseCoeff=light.diffuse, lightSpecularCoeff=light.specular,
-        shadow=1 if light.shadow else 0, renderer=p.ER_TINY_RENDERER, physicsClientId=sess.client,
+        shadow=1 if light.shadow else 0, renderer=_RENDERER, physicsClientId=sess.client,
     )
     img = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
     seg = np.asarray(seg, dtype=np.int64).reshape(h, w)
