@@ -39,7 +39,7 @@ use crate::detect::{DetectError, Detector, DetectorConfig};
 use crate::geometry::{Camera, GroundPlane};
 use crate::geometry::ground_pose::{fit_ground_pose, BodyBox, BoundingBox, GroundFitConfig, YawPrior};
 use crate::offline::body_box_px;
-use crate::offline::scene::{find_objects, ColourName, GroundObject, SegmentConfig, ShapeName};
+use crate::offline::scene::{find_objects, GroundObject, SegmentConfig};
 use shared_types::geometry::wrap_angle_rad as wrap;
 
 /// The model name the built-in reports (so every record says what produced it).
@@ -143,235 +143,8 @@ impl BuiltinRefiner {
     }
 }
 
-/// How an object is named in a command.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ObjectRef {
-    /// Colour word, if any.
-    pub colour: Option<ColourName>,
-    /// Shape word, if any.
-    pub shape: Option<ShapeName>,
-}
-
-impl ObjectRef {
-    /// "blue box", "blue object", "box".
-    pub fn describe(&self) -> String {
-        match (self.colour, self.shape) {
-            (Some(c), Some(s)) => format!("{} {}", c.as_str(), s.as_str()),
-            (Some(c), None) => format!("{} object", c.as_str()),
-            (None, Some(s)) => s.as_str().to_string(),
-            (None, None) => "object".to_string(),
-        }
-    }
-
-    fn matches(&self, o: &GroundObject) -> bool {
-        self.colour.is_none_or(|c| c == o.colour) && self.shape.is_none_or(|s| s == o.shape)
-    }
-}
-
-/// Speed words.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SpeedWord {
-    /// None given.
-    Default,
-    /// "slowly", "carefully".
-    Slow,
-    /// "quickly", "fast".
-    Fast,
-    /// "at N m/s".
-    Exact(f64),
-}
-
-/// What a command asks for, before grounding.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ParsedCommand {
-    /// The destination, if named.
-    pub target: Option<ObjectRef>,
-    /// Whether the verb was "follow".
-    pub follow: bool,
-    /// Objects to keep clear of.
-    pub avoid: Vec<ObjectRef>,
-    /// "avoid the obstacles / everything": every object but the target.
-    pub avoid_all: bool,
-    /// Speed.
-    pub speed: SpeedWord,
-    /// Stop distance, m.
-    pub stop_m: Option<f64>,
-    /// Clearance, m.
-    pub clearance_m: Option<f64>,
-    /// Turn preference.
-    pub turn: Option<TurnDirection>,
-    /// Turn magnitude, degrees.
-    pub turn_deg: Option<f64>,
-}
-
-#[derive(Clone, Copy, PartialEq)]
-enum Mode {
-    None,
-    Target,
-    Avoid,
-}
-
-const MOTION_VERBS: &[&str] = &[
-    "go", "drive", "navigate", "move", "walk", "head", "proceed", "travel", "approach", "reach", "get", "come", "run",
-    "trot", "roll", "return", "continue",
-];
-const AVOID_WORDS: &[&str] = &["avoid", "avoiding", "dodge", "dodging", "around", "past", "bypass", "circumvent", "evade"];
-const ALL_WORDS: &[&str] = &["obstacles", "obstacle", "everything", "objects", "things", "others", "rest"];
-const GENERIC_NOUNS: &[&str] = &["object", "one", "thing", "target", "goal", "marker", "item"];
-
-fn tokenize(command: &str) -> Vec<String> {
-    let mut s = String::with_capacity(command.len() + 16);
-    for ch in command.to_lowercase().chars() {
-        match ch {
-            ',' | ';' | '!' | '?' => s.push_str(" , "),
-            '.' => s.push('.'),
-            '°' => s.push_str(" deg "),
-            c if c.is_alphanumeric() || c == '/' || c == '-' => s.push(c),
-            _ => s.push(' '),
-        }
-    }
-    let mut out = Vec::new();
-    for t in s.split_whitespace() {
-        let t = t.trim_end_matches('.');
-        if t.is_empty() {
-            out.push(",".to_string());
-            continue;
-        }
-        // Split "0.5m", "30cm", "0.4m/s", "30deg".
-        let digits: String = t.chars().take_while(|c| c.is_ascii_digit() || *c == '.').collect();
-        if !digits.is_empty() && digits.len() < t.len() && digits.parse::<f64>().is_ok() {
-            out.push(digits.clone());
-            out.push(t[digits.len()..].to_string());
-        } else {
-            out.push(t.to_string());
-        }
-    }
-    out
-}
-
-fn unit_scale(unit: &str) -> Option<f64> {
-    match unit {
-        "m" | "meter" | "meters" | "metre" | "metres" => Some(1.0),
-        "cm" | "centimeter" | "centimeters" | "centimetre" | "centimetres" => Some(0.01),
-        "mm" => Some(0.001),
-        _ => None,
-    }
-}
-
-/// Parse a navigation command (see the module doc for what is understood).
-pub fn parse_command(command: &str) -> ParsedCommand {
-    let t = tokenize(command);
-    let mut p = ParsedCommand {
-        target: None,
-        follow: false,
-        avoid: Vec::new(),
-        avoid_all: false,
-        speed: SpeedWord::Default,
-        stop_m: None,
-        clearance_m: None,
-        turn: None,
-        turn_deg: None,
-    };
-    let mut mode = Mode::None;
-    let mut clause_start = 0;
-    let word = |i: usize| t.get(i).map(String::as_str).unwrap_or("");
-    let mut i = 0;
-    while i < t.len() {
-        let w = word(i);
-        if w == "," || w == "then" {
-            clause_start = i + 1;
-        }
-        // Numbers with units.
-        if let Ok(v) = w.parse::<f64>() {
-            let u = word(i + 1);
-            let clause: Vec<&str> = t[clause_start..i].iter().map(String::as_str).collect();
-            if u == "m/s" || (u == "m" && word(i + 2) == "/s") || (unit_scale(u).is_some() && word(i + 2) == "per" && word(i + 3).starts_with("sec")) {
-                p.speed = SpeedWord::Exact(v);
-                i += 2;
-                continue;
-            }
-            if u == "deg" || u == "degrees" || u == "degree" {
-                p.turn_deg = Some(v);
-                i += 2;
-                continue;
-            }
-            if let Some(scale) = unit_scale(u) {
-                let d = v * scale;
-                let after = [word(i + 2), word(i + 3)];
-                let clearance_word = |c: &str| c.starts_with("clear") || c == "distance" || c == "margin" || c == "away";
-                if (clause.iter().any(|c| clearance_word(c)) || after.iter().any(|c| clearance_word(c))) && !clause.contains(&"stop") {
-                    p.clearance_m = Some(d);
-                } else {
-                    p.stop_m = Some(d);
-                }
-                i += 2;
-                continue;
-            }
-        }
-        match w {
-            "slowly" | "slow" | "carefully" | "gently" | "cautiously" => p.speed = SpeedWord::Slow,
-            "quickly" | "fast" | "quick" | "rapidly" | "hurry" | "swiftly" => p.speed = SpeedWord::Fast,
-            "left" => p.turn = Some(TurnDirection::Left),
-            "right" => p.turn = Some(TurnDirection::Right),
-            "follow" | "following" => {
-                p.follow = true;
-                mode = Mode::Target;
-            }
-            // "stop ... before X" names the target again (or "it").
-            "stop" | "stopping" | "halt" | "park" if p.target.is_some() => mode = Mode::None,
-            "clear" if word(i + 1) == "of" => {
-                mode = Mode::Avoid;
-                i += 1;
-            }
-            "away" if word(i + 1) == "from" => {
-                mode = Mode::Avoid;
-                i += 1;
-            }
-            "without" => mode = Mode::Avoid,
-            "to" | "towards" | "toward" | "at" if mode != Mode::Avoid => mode = Mode::Target,
-            "and" | "," if mode == Mode::Avoid => {}
-            _ if MOTION_VERBS.contains(&w) => mode = Mode::Target,
-            _ if AVOID_WORDS.contains(&w) => mode = Mode::Avoid,
-            _ => {}
-        }
-        if mode == Mode::Avoid && ALL_WORDS.contains(&w) {
-            p.avoid_all = true;
-        }
-        // Object phrases: [colour] [shape | generic noun].
-        let colour = ColourName::parse(w);
-        let shape_here = ShapeName::parse(w);
-        if colour.is_some() || shape_here.is_some() {
-            let mut shape = shape_here;
-            let mut used = 1;
-            if colour.is_some() {
-                let next = word(i + 1);
-                if let Some(s) = ShapeName::parse(next) {
-                    shape = Some(s);
-                    used = 2;
-                } else if GENERIC_NOUNS.contains(&next) {
-                    used = 2;
-                }
-            }
-            let r = ObjectRef { colour, shape };
-            match mode {
-                Mode::Avoid => {
-                    if !p.avoid.contains(&r) {
-                        p.avoid.push(r);
-                    }
-                }
-                Mode::Target | Mode::None => {
-                    if p.target.is_none() {
-                        p.target = Some(r);
-                    }
-                }
-            }
-            i += used;
-            continue;
-        }
-        i += 1;
-    }
-    p
-}
+pub use super::command::{parse_command, ObjectRef, ParsedCommand, Qualifier, SpeedWord, StopSide};
+use super::command::{self, select, SelectError};
 
 /// Where the robot is, and how that was found out.
 #[derive(Debug, Clone, PartialEq)]
@@ -490,6 +263,34 @@ fn scene_object(o: &GroundObject) -> SceneObject {
     }
 }
 
+/// "the box is ambiguous: 2 match (the red box at (2.1, 0.6) m, the blue box at (2.4, -0.5) m);
+/// say which, e.g. \"the box on the left\", \"the nearer box\" or its colour".
+fn select_error(r: &ObjectRef, e: SelectError, objects: &[GroundObject]) -> RefineError {
+    match e {
+        SelectError::NotFound => not_found(r, objects),
+        SelectError::Ambiguous(hits) => {
+            let candidates: Vec<String> = hits
+                .iter()
+                .map(|&i| {
+                    let c = objects[i].footprint.centre();
+                    format!("the {} at ({:.1}, {:.1}) m", objects[i].label, c[0], c[1])
+                })
+                .collect();
+            let noun = r.shape.map_or("one", |s| s.as_str());
+            RefineError::NotGrounded {
+                missing: format!(
+                    "\"the {}\" is ambiguous: {} match ({}); say which, e.g. \"the {noun} on the left\", \"the nearer {noun}\", \"the big {noun}\"{}",
+                    r.describe(),
+                    hits.len(),
+                    candidates.join(", "),
+                    if r.colour.is_none() { " or its colour" } else { "" }
+                ),
+                found: objects.iter().map(|o| o.label.clone()).collect(),
+            }
+        }
+    }
+}
+
 fn not_found(r: &ObjectRef, objects: &[GroundObject]) -> RefineError {
     RefineError::NotGrounded {
         missing: format!("no {} found in the scene", r.describe()),
@@ -574,33 +375,34 @@ impl Refiner for BuiltinRefiner {
             return Err(RefineError::Cancelled);
         }
 
-        // Ground the target.
+        // Ground the target (a qualifier picks one of several: "the box on the left").
+        let start = robot_fix.ground_m;
         let target_idx = match &parsed.target {
-            Some(r) => {
-                let hits: Vec<usize> = (0..objects.len()).filter(|&i| r.matches(&objects[i])).collect();
-                match hits.len() {
-                    0 => return Err(not_found(r, &objects)),
-                    1 => Some(hits[0]),
-                    n => {
-                        return Err(RefineError::NotGrounded {
-                            missing: format!("\"the {}\" is ambiguous: {n} of them are in the scene (name the colour and shape)", r.describe()),
-                            found: objects.iter().map(|o| o.label.clone()).collect(),
-                        })
-                    }
-                }
-            }
+            Some(r) => Some(select(r, &objects, start, None).map_err(|e| select_error(r, e, &objects))?),
             None => None,
         };
-        if target_idx.is_none() && parsed.turn.is_none() {
+        if !parsed.is_navigation() {
             return Err(RefineError::NotGrounded {
-                missing: "the command names no destination the built-in refiner understands (try \"drive to the blue box\")".into(),
+                missing: command::not_understood(req.command, &parsed),
                 found: objects.iter().map(|o| o.label.clone()).collect(),
             });
         }
-        // Ground the objects to avoid.
+        if target_idx.is_none() && parsed.turn.is_none() {
+            return Err(RefineError::NotGrounded {
+                missing: format!(
+                    "the command asks to come back towards the camera, which the built-in refiner does not plan yet; understood: {} (name a destination, e.g. \"drive to the blue box\")",
+                    parsed.understood()
+                ),
+                found: objects.iter().map(|o| o.label.clone()).collect(),
+            });
+        }
+        // Ground the objects to avoid: each named one (every match), those to pass between, or all.
         let mut avoid_idx: Vec<usize> = Vec::new();
-        for r in &parsed.avoid {
-            let hits: Vec<usize> = (0..objects.len()).filter(|&i| Some(i) != target_idx && r.matches(&objects[i])).collect();
+        for r in parsed.avoid.iter().chain(&parsed.between) {
+            let hits: Vec<usize> = match r.qualifier {
+                Some(_) => select(r, &objects, start, target_idx).map(|i| vec![i]).map_err(|e| select_error(r, e, &objects))?,
+                None => (0..objects.len()).filter(|&i| Some(i) != target_idx && r.matches(&objects[i])).collect(),
+            };
             if hits.is_empty() {
                 return Err(not_found(r, &objects));
             }
@@ -616,7 +418,6 @@ impl Refiner for BuiltinRefiner {
         let vmax = req.robot.limits.max_linear_m_s;
         let stop_m = parsed.stop_m.unwrap_or(if parsed.follow { 0.5 } else { cfg.default_stop_m });
         let clearance_m = parsed.clearance_m.unwrap_or(cfg.default_clearance_m);
-        let start = robot_fix.ground_m;
         let yaw0 = robot_fix.yaw_rad;
         let approach_m = target_idx.map_or(1.5, |i| {
             let c = objects[i].footprint.centre();
@@ -774,34 +575,6 @@ fn fit_speed_to_dream(task: &mut RefinedTask, objects: &[GroundObject], camera: 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn r(c: Option<ColourName>, s: Option<ShapeName>) -> ObjectRef {
-        ObjectRef { colour: c, shape: s }
-    }
-
-    #[test]
-    fn parses_targets_avoid_lists_speeds_and_distances() {
-        let p = parse_command("Go to the red box slowly and stop 0.5 m before it");
-        assert_eq!(p.target, Some(r(Some(ColourName::Red), Some(ShapeName::Box))));
-        assert_eq!((p.speed, p.stop_m), (SpeedWord::Slow, Some(0.5)));
-        let p = parse_command("go to the red box, keep clear of the yellow cylinder, the purple box and the green cylinder");
-        assert_eq!(p.avoid.len(), 3);
-        assert_eq!(p.avoid[1], r(Some(ColourName::Purple), Some(ShapeName::Box)));
-        let p = parse_command("walk to the red box and avoid the obstacles");
-        assert!(p.avoid_all && p.avoid.is_empty());
-        let p = parse_command("turn left and drive to the blue one at 0.3 m/s, stop 30cm in front of it");
-        assert_eq!(p.target, Some(r(Some(ColourName::Blue), None)));
-        assert_eq!((p.turn, p.speed, p.stop_m), (Some(TurnDirection::Left), SpeedWord::Exact(0.3), Some(0.3)));
-        let p = parse_command("navigate quickly to the cylinder keeping 0.4 m clearance from the green box");
-        assert_eq!(p.target, Some(r(None, Some(ShapeName::Cylinder))));
-        assert_eq!((p.speed, p.clearance_m, p.stop_m), (SpeedWord::Fast, Some(0.4), None));
-        let p = parse_command("follow the orange cube");
-        assert!(p.follow);
-        assert_eq!(p.target, Some(r(Some(ColourName::Orange), Some(ShapeName::Box))));
-        let p = parse_command("drive to the blue box and keep away from the green cylinder, keep a distance of 0.4 m");
-        assert_eq!(p.avoid, vec![r(Some(ColourName::Green), Some(ShapeName::Cylinder))]);
-        assert_eq!(p.clearance_m, Some(0.4));
-    }
 
     #[test]
     fn the_stated_heading_is_the_labels() {

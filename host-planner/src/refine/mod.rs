@@ -23,6 +23,7 @@
 //! ([`schema::reply_schema`]) describes its model-produced part ([`TaskReply`]).
 
 pub mod builtin;
+pub mod command;
 pub mod ground;
 pub mod openai;
 pub mod schema;
