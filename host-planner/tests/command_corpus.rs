@@ -110,13 +110,11 @@ fn differences(got: &ParsedCommand, want: &ParsedCommand, reject: bool) -> Vec<S
 fn the_command_corpus_reads_as_expected() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/commands/corpus.txt");
     let text = std::fs::read_to_string(path).unwrap();
-    let mut section = String::new();
     // section -> (passed, total, failures)
     let mut results: Vec<(String, usize, usize, Vec<String>)> = Vec::new();
     for (n, line) in text.lines().enumerate() {
         if let Some(s) = line.strip_prefix("## ") {
-            section = s.trim().to_string();
-            results.push((section.clone(), 0, 0, Vec::new()));
+            results.push((s.trim().to_string(), 0, 0, Vec::new()));
             continue;
         }
         if line.starts_with('#') || line.trim().is_empty() {

@@ -73,18 +73,29 @@ fn one_trial_produces_the_table_and_a_broken_scenario_is_named() {
     // execute: the trial's plan on the simulated robot again.
     let plan = out.join("quadruped-course").join("trial-0").join("plan.json");
     if plan.is_file() {
+        // With --start (the scenario's true start), the executed path begins there.
+        let scenario = hw_config::scenario::Scenario::load(paper("quadruped-course").join("scenario.toml")).unwrap();
+        let st = scenario.robot_start;
         let o = Command::new(env!("CARGO_BIN_EXE_dreamtonav"))
             .env("DTN_ROBOT_BIN", &bin)
             .args(["execute", "--plan"])
             .arg(&plan)
             .arg("--robot")
             .arg(paper("quadruped-course").join("robot.toml"))
+            .arg("--start")
+            .arg(format!("{},{},{}", st.x_m, st.y_m, st.yaw_rad))
             .arg("--out")
             .arg(out.join("exec"))
             .output()
             .unwrap();
         println!("{}", String::from_utf8_lossy(&o.stdout));
-        assert!(out.join("exec").join("executed.csv").is_file(), "{}", String::from_utf8_lossy(&o.stderr));
+        let csv = std::fs::read_to_string(out.join("exec").join("executed.csv")).unwrap_or_else(|e| panic!("executed.csv: {e}; {}", String::from_utf8_lossy(&o.stderr)));
+        let first: Vec<f64> = csv.lines().nth(1).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+        assert!((first[1] - st.x_m).hypot(first[2] - st.y_m) < 0.02, "executed.csv starts at {first:?}, --start was {st:?}");
+        // A malformed --start is refused by the argument parser.
+        let o = Command::new(env!("CARGO_BIN_EXE_dreamtonav")).args(["execute", "--plan"]).arg(&plan).args(["--robot", "r.toml", "--start", "1,2", "--out"]).arg(out.join("x")).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(String::from_utf8_lossy(&o.stderr).contains("X_M,Y_M,YAW_RAD"));
     }
     let _ = std::fs::remove_dir_all(&out);
 }

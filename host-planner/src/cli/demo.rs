@@ -111,7 +111,14 @@ pub fn run(a: &DemoArgs) -> ExitCode {
 
 /// Runs `plan` on the simulator of `robot_file`'s kind with the real runtime (`dtn-robot`),
 /// writing into `out`: the execution's report, or the exit after printing why it failed.
-pub fn simulate(plan: &shared_types::planner_to_robot::Plan, robot_file: &Path, out: &Path, json: bool, quadruped: host_planner::execute::QuadrupedSim) -> Result<host_planner::execute::ExecutionReport, ExitCode> {
+pub fn simulate(
+    plan: &shared_types::planner_to_robot::Plan,
+    robot_file: &Path,
+    out: &Path,
+    json: bool,
+    quadruped: host_planner::execute::QuadrupedSim,
+    true_start: Option<(f64, f64, f64)>,
+) -> Result<host_planner::execute::ExecutionReport, ExitCode> {
     let robot = RobotConfig::load(robot_file).map_err(|e| fail(json, exit_code::BAD_INPUT, &e.to_string()))?;
     let bin = find_dtn_robot().map_err(|e| fail(json, exit_code::EXECUTION_FAILED, &e.to_string()))?;
     let mut progress = |m: &str| {
@@ -121,6 +128,7 @@ pub fn simulate(plan: &shared_types::planner_to_robot::Plan, robot_file: &Path, 
     };
     let mut ecfg = ExecuteConfig::new(bin);
     ecfg.quadruped = quadruped;
+    ecfg.true_start = true_start;
     execute_plan(plan, robot_file, &robot, out, &ecfg, &mut progress).map_err(|e| fail(json, exit_code::EXECUTION_FAILED, &format!("execute: {e}")))
 }
 
@@ -134,7 +142,7 @@ fn execute(a: &DemoArgs, robot_file: &Path, mut outcome: ExtractOutcome) -> Exit
         Err(e) => return fail(a.json, exit_code::INTERNAL, &e.to_string()),
     };
     let quadruped = if a.quadruped == "go2" { host_planner::execute::QuadrupedSim::Go2 } else { host_planner::execute::QuadrupedSim::Go1 };
-    let report = match simulate(&plan, robot_file, &a.out, a.json, quadruped) {
+    let report = match simulate(&plan, robot_file, &a.out, a.json, quadruped, None) {
         Ok(r) => r,
         Err(code) => return code,
     };

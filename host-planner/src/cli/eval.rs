@@ -107,12 +107,26 @@ pub struct ExecuteArgs {
     /// ODrive serial for a differential drive).
     #[arg(long, value_name = "ROBOT.toml")]
     pub robot: PathBuf,
+    /// The robot's true start pose in the plan frame (m, m, rad), when known: the executed path
+    /// (executed.csv, the errors) is placed from it, so an error in the start the planner
+    /// recovered shows up where the robot really ends. Default: the plan's start.
+    #[arg(long, value_name = "X_M,Y_M,YAW_RAD", value_parser = parse_start)]
+    pub start: Option<(f64, f64, f64)>,
     /// Output folder.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Print one JSON object with the outcome on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `X,Y,YAW`: three finite numbers.
+fn parse_start(s: &str) -> Result<(f64, f64, f64), String> {
+    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>().map_err(|_| format!("{p:?} is not a number"))).collect::<Result<_, _>>()?;
+    match v[..] {
+        [x, y, yaw] if v.iter().all(|n| n.is_finite()) => Ok((x, y, yaw)),
+        _ => Err(format!("want X_M,Y_M,YAW_RAD (three finite numbers), got {s:?}")),
+    }
 }
 
 /// Runs `dreamtonav execute`.
@@ -127,7 +141,7 @@ pub fn execute(a: &ExecuteArgs) -> ExitCode {
     }
     // A quadruped robot file runs on the Go1 simulator (its [driver] is replaced), as for demo.
     let quadruped = host_planner::execute::QuadrupedSim::Go1;
-    let report = match super::demo::simulate(&plan, &a.robot, &a.out, a.json, quadruped) {
+    let report = match super::demo::simulate(&plan, &a.robot, &a.out, a.json, quadruped, a.start) {
         Ok(r) => r,
         Err(code) => return code,
     };

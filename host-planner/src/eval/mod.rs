@@ -297,14 +297,18 @@ fn run_trial(req: &EvalRequest<'_>, s: &ScenarioDir, t: u32) -> Result<Trial, Ev
     let plan = outcome.plan;
     trial.plan_path = score::planned_path(&plan);
     let t1 = Instant::now();
+    let st = s.scenario.robot_start;
     let executed = (|| {
         let rig = rig::Rig::build(&s.dir.join("robot.toml"), &s.robot, &folder, req.execute.quadruped)?;
         let ran = run::run(&rig, &plan, &req.execute, &mut |_| {})?;
-        let scored = score::score(&plan, &ran, &rig.truth_csv)?;
-        Ok::<_, crate::execute::ExecuteError>((ran, scored))
+        // How well it followed the plan (the plan's start tied to the robot), and where it really
+        // went (the scenario's true start tied to it).
+        let followed = score::score(&plan, &ran, &rig.truth_csv, None)?;
+        let world = score::score(&plan, &ran, &rig.truth_csv, Some((st.x_m, st.y_m, st.yaw_rad)))?;
+        Ok::<_, crate::execute::ExecuteError>((ran, followed, world))
     })();
     trial.execute_s = t1.elapsed().as_secs_f64();
-    let (ran, scored) = match executed {
+    let (ran, scored, world) = match executed {
         Ok(r) => r,
         Err(e) => {
             trial.failed_stage = Some("execute".into());
@@ -315,24 +319,7 @@ fn run_trial(req: &EvalRequest<'_>, s: &ScenarioDir, t: u32) -> Result<Trial, Ev
     trial.end_state = Some(ran.end_state.as_str().to_string());
     trial.tracking_rms_m = Some(scored.tracking_rms_m);
     trial.tracking_max_m = Some(scored.tracking_max_m);
-    // The true path in the plan frame, from the true start: world = start ∘ T₀⁻¹ ∘ truth.
-    let Some(t0) = ran.truth.iter().rev().find(|r| r.unix_s <= ran.accepted_unix_s).or(ran.truth.first()).copied() else {
-        trial.failed_stage = Some("execute".into());
-        trial.message = Some("the simulator logged no true pose".into());
-        return Ok(trial);
-    };
-    let st = s.scenario.robot_start;
-    let rot = st.yaw_rad - t0.yaw_rad;
-    let (sn, cs) = rot.sin_cos();
-    let poses: Vec<(f64, f64, f64)> = ran
-        .truth
-        .iter()
-        .filter(|r| r.unix_s >= t0.unix_s)
-        .map(|r| {
-            let (dx, dy) = (r.x_m - t0.x_m, r.y_m - t0.y_m);
-            (st.x_m + cs * dx - sn * dy, st.y_m + sn * dx + cs * dy, r.yaw_rad + rot)
-        })
-        .collect();
+    let poses: Vec<(f64, f64, f64)> = world.executed.iter().map(|p| (p.x_m, p.y_m, p.yaw_rad)).collect();
     trial.true_path = poses.iter().map(|p| (p.0, p.1)).collect();
     let body = &s.robot.body;
     let footprints: Vec<(String, Vec<(f64, f64)>)> = s.scenario.objects.iter().map(|o| (o.name.clone(), o.footprint())).collect();

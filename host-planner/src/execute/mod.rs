@@ -154,6 +154,10 @@ pub struct ExecuteConfig {
     pub seed: u64,
     /// Which simulator a quadruped runs on (a robot file with the Go2 driver always runs Go2).
     pub quadruped: QuadrupedSim,
+    /// The robot's true start pose in the plan frame `(x m, y m, yaw rad)`, when known
+    /// (`execute --start`): the executed path is placed from it instead of from the plan's start
+    /// ([`score`]).
+    pub true_start: Option<(f64, f64, f64)>,
 }
 
 /// The simulated quadruped.
@@ -169,7 +173,7 @@ pub enum QuadrupedSim {
 impl ExecuteConfig {
     /// Defaults for `dtn_robot`: generous timeouts (a loaded machine must not make it fail).
     pub fn new(dtn_robot: PathBuf) -> Self {
-        Self { dtn_robot, startup_timeout_s: 60.0, min_run_s: 60.0, run_factor: 4.0, seed: 1, quadruped: QuadrupedSim::Go1 }
+        Self { dtn_robot, startup_timeout_s: 60.0, min_run_s: 60.0, run_factor: 4.0, seed: 1, quadruped: QuadrupedSim::Go1, true_start: None }
     }
 }
 
@@ -205,7 +209,7 @@ impl ExecutionReport {
 pub fn execute_plan(plan: &Plan, robot_file: &Path, robot: &RobotConfig, out: &Path, cfg: &ExecuteConfig, progress: &mut dyn FnMut(&str)) -> Result<ExecutionReport, ExecuteError> {
     let rig = rig::Rig::build(robot_file, robot, out, cfg.quadruped)?;
     let ran = run::run(&rig, plan, cfg, progress)?;
-    let scored = score::score(plan, &ran, &rig.truth_csv)?;
+    let scored = score::score(plan, &ran, &rig.truth_csv, cfg.true_start)?;
     let simulator = rig.simulator.describe().to_string();
     let files = write_outputs(plan, &ran, &scored, &simulator, out)?;
     let files = files.into_iter().chain(std::iter::once(rig.dir.display().to_string())).collect();

@@ -6,9 +6,12 @@
 //! rows in the plan frame (s since acceptance, m, rad), tracking RMS and max against the planned
 //! path and the final error against the plan's goal (m).
 //!
-//! The true pose is mapped the way the follower aligns the plan: the plan's start pose `S` is
-//! tied to the robot's pose `T₀` when the plan was accepted, `plan_from_truth = S ∘ T₀⁻¹` (the
-//! robot files' `safety.start_check = "off"`: the photo shows the robot where it stands).
+//! The true pose is mapped into the plan frame by tying a start pose `S` to the robot's pose `T₀`
+//! when the plan was accepted, `plan_from_truth = S ∘ T₀⁻¹`. By default `S` is the plan's start
+//! (the way the follower aligns the plan; the robot files' `safety.start_check = "off"`: the photo
+//! shows the robot where it stands), which scores how well the robot followed the plan. Given the
+//! robot's **true** start in the plan frame (`execute --start`, a scenario's `robot_start`), `S` is
+//! that, and an error in the start the planner recovered shows up where the robot really ends.
 
 use std::path::Path;
 
@@ -58,13 +61,16 @@ pub fn plan_duration_s(plan: &Plan) -> f64 {
     length / (f64::from(plan.max_speed_mm_s) / 1000.0).max(0.05)
 }
 
-/// Scores the run (see the module doc); `truth_csv` names the log in errors.
-pub fn score(plan: &Plan, run: &Run, truth_csv: &Path) -> Result<Score, ExecuteError> {
+/// Scores the run (see the module doc): `true_start` is the robot's true start pose in the plan
+/// frame `(x m, y m, yaw rad)` when known, else the plan's start is used; `truth_csv` names the
+/// log in errors.
+pub fn score(plan: &Plan, run: &Run, truth_csv: &Path, true_start: Option<(f64, f64, f64)>) -> Result<Score, ExecuteError> {
     let bad = |m: &str| ExecuteError::Truth { path: truth_csv.to_path_buf(), message: m.to_string() };
     let rows = &run.truth;
     // T₀: the last pose at or before the acceptance (the robot stands until then).
     let t0: &TruePose = rows.iter().rev().find(|r| r.unix_s <= run.accepted_unix_s).or(rows.first()).ok_or_else(|| bad("no true pose logged"))?;
-    let (sx, sy, syaw) = (f64::from(plan.start.x_mm) / 1000.0, f64::from(plan.start.y_mm) / 1000.0, f64::from(plan.start.yaw_mrad) / 1000.0);
+    let planned_start = (f64::from(plan.start.x_mm) / 1000.0, f64::from(plan.start.y_mm) / 1000.0, f64::from(plan.start.yaw_mrad) / 1000.0);
+    let (sx, sy, syaw) = true_start.unwrap_or(planned_start);
     // plan_from_truth = S ∘ T₀⁻¹.
     let rot = syaw - t0.yaw_rad;
     let (s, c) = rot.sin_cos();

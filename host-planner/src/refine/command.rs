@@ -407,13 +407,13 @@ fn object_phrase(t: &[String], i: usize) -> Option<Phrase> {
             break;
         }
     }
-    if qualifier.is_none() {
-        if let Some(q) = Qualifier::parse(word(k)) {
-            if !colours.is_empty() && (ShapeName::parse(word(k + 1)).is_some() || GENERIC_NOUNS.contains(&word(k + 1))) {
-                qualifier = Some(q);
-                k += 1;
-            }
-        }
+    if qualifier.is_none()
+        && let Some(q) = Qualifier::parse(word(k))
+        && !colours.is_empty()
+        && (ShapeName::parse(word(k + 1)).is_some() || GENERIC_NOUNS.contains(&word(k + 1)))
+    {
+        qualifier = Some(q);
+        k += 1;
     }
     let mut shape = None;
     // "can you …": a verb, not a can.
@@ -431,15 +431,15 @@ fn object_phrase(t: &[String], i: usize) -> Option<Phrase> {
     }
     // Trailing side: "on the left", "on your right", "in the middle", "to the left of it" is not one.
     let mut trailing = None;
-    if matches!(word(k), "on" | "in") && matches!(word(k + 1), "the" | "your" | "its") {
-        if let Some(q @ (Qualifier::Left | Qualifier::Right | Qualifier::Middle)) = Qualifier::parse(word(k + 2)) {
-            if word(k + 3) != "of" {
-                trailing = Some(q);
-                k += 3;
-                if word(k) == "side" {
-                    k += 1;
-                }
-            }
+    if matches!(word(k), "on" | "in")
+        && matches!(word(k + 1), "the" | "your" | "its")
+        && let Some(q @ (Qualifier::Left | Qualifier::Right | Qualifier::Middle)) = Qualifier::parse(word(k + 2))
+        && word(k + 3) != "of"
+    {
+        trailing = Some(q);
+        k += 3;
+        if word(k) == "side" {
+            k += 1;
         }
     }
     let mut refs: Vec<ObjectRef> = colours.iter().map(|&c| ObjectRef { colour: Some(c), shape, qualifier }).collect();
@@ -528,35 +528,35 @@ pub fn parse_command(command: &str) -> ParsedCommand {
             }
         }
         // Object phrases (before the turn words: "the left box", "the box on the left").
-        if mode != Mode::None || !matches!(w, "left" | "right") || ARTICLES.contains(&word(i.wrapping_sub(1))) {
-            if let Some(ph) = object_phrase(&t, i) {
-                let mut refs = ph.refs;
-                match mode {
-                    Mode::Avoid => {
-                        if let Some(side @ (Qualifier::Left | Qualifier::Right)) = ph.trailing {
-                            p.turn = Some(if side == Qualifier::Left { TurnDirection::Left } else { TurnDirection::Right });
-                        }
-                        for r in refs {
-                            if !p.avoid.contains(&r) {
-                                p.avoid.push(r);
-                            }
-                        }
+        if (mode != Mode::None || !matches!(w, "left" | "right") || ARTICLES.contains(&word(i.wrapping_sub(1))))
+            && let Some(ph) = object_phrase(&t, i)
+        {
+            let mut refs = ph.refs;
+            match mode {
+                Mode::Avoid => {
+                    if let Some(side @ (Qualifier::Left | Qualifier::Right)) = ph.trailing {
+                        p.turn = Some(if side == Qualifier::Left { TurnDirection::Left } else { TurnDirection::Right });
                     }
-                    Mode::Between => p.between.append(&mut refs),
-                    Mode::Target | Mode::None => {
-                        if p.target.is_none() {
-                            if let Some(mut r) = refs.into_iter().next() {
-                                if ph.trailing.is_some() {
-                                    r.qualifier = ph.trailing;
-                                }
-                                p.target = Some(r);
-                            }
+                    for r in refs {
+                        if !p.avoid.contains(&r) {
+                            p.avoid.push(r);
                         }
                     }
                 }
-                i += ph.used.max(1);
-                continue;
+                Mode::Between => p.between.append(&mut refs),
+                Mode::Target | Mode::None => {
+                    if p.target.is_none()
+                        && let Some(mut r) = refs.into_iter().next()
+                    {
+                        if ph.trailing.is_some() {
+                            r.qualifier = ph.trailing;
+                        }
+                        p.target = Some(r);
+                    }
+                }
             }
+            i += ph.used.max(1);
+            continue;
         }
         match w {
             "slowly" | "slow" | "carefully" | "gently" | "cautiously" => p.speed = SpeedWord::Slow,
