@@ -129,5 +129,36 @@ fn good_dreams_pass_and_every_fault_is_rejected_by_its_check() {
     assert_eq!((c[0]["accepted"].as_bool(), c[1]["accepted"].as_bool(), c[2]["accepted"].as_bool()), (Some(false), Some(false), Some(true)));
     assert_eq!(c[2]["seed"], 2);
     assert!(out.join("plan.json").is_file() && out.join("candidates").join("0").join("rejected").join("plan.json").is_file());
+    // The same on two dream servers in parallel: the choice is still the lowest accepted
+    // candidate (seed 2), whichever server was faster, and each candidate names its server.
+    let out = base.join("two-servers");
+    let (code, r) = plan(
+        "ugv-cylinder",
+        &out,
+        &["--dreams", "4", "--dream-server", "a", "--dream-server", "b", "--dreamer-opt", "fault=teleport", "--dreamer-opt", "fault-seeds=0,1"],
+    );
+    let c = r["candidates"].as_array().unwrap();
+    println!("DREAM-CHECK two servers: exit {code}, candidates {c:?}");
+    assert_eq!(code, 0, "{r}");
+    assert!(c.len() >= 3, "{c:?}");
+    let chosen: Vec<&serde_json::Value> = c.iter().filter(|x| x["folder"] == out.display().to_string()).collect();
+    assert_eq!(chosen.len(), 1, "{c:?}");
+    assert_eq!(chosen[0]["seed"], 2);
+    let servers: std::collections::BTreeSet<&str> = c.iter().map(|x| x["server"].as_str().unwrap()).collect();
+    assert_eq!(servers, ["a", "b"].into_iter().collect(), "{c:?}");
+    // A server spec without a label is refused before anything is dreamt.
+    let o = Command::new(env!("CARGO_BIN_EXE_dreamtonav"))
+        .args(["plan", "--prompt", "drive to the blue box", "--image"])
+        .arg(example("ugv-cylinder").join("scene.png"))
+        .arg("--robot")
+        .arg(example("ugv-cylinder").join("robot.toml"))
+        .arg("--camera")
+        .arg(example("ugv-cylinder").join("camera.toml"))
+        .args(["--dream-server", ":base_url=http://x", "--out"])
+        .arg(base.join("bad-server"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--dream-server"), "{}", String::from_utf8_lossy(&o.stderr));
     let _ = std::fs::remove_dir_all(&base);
 }

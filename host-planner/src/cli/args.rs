@@ -81,12 +81,18 @@ pub struct BackendArgs {
     /// Dreamer setting `key=value` (repeatable).
     #[arg(long = "dreamer-opt", value_name = "KEY=VALUE")]
     pub dreamer_opts: Vec<String>,
+    /// A dream server to run candidates on, in parallel with the others (repeatable):
+    /// `LABEL[:KEY=VALUE,...]`, the options added to the --dreamer-opt ones for that server, e.g.
+    /// `--dream-server a:base_url=http://gpu1:8000 --dream-server b:base_url=http://gpu2:8000`.
+    /// Each server dreams one candidate at a time; the report names each candidate's server.
+    #[arg(long = "dream-server", value_name = "LABEL[:KEY=VALUE,...]")]
+    pub dream_servers: Vec<String>,
 }
 
 impl BackendArgs {
     /// The built-in refiner and dreamer.
     pub fn builtin() -> Self {
-        Self { refiner: "builtin".into(), refiner_opts: Vec::new(), dreamer: "builtin".into(), dreamer_opts: Vec::new() }
+        Self { refiner: "builtin".into(), refiner_opts: Vec::new(), dreamer: "builtin".into(), dreamer_opts: Vec::new(), dream_servers: Vec::new() }
     }
 
     /// The refiner's choice.

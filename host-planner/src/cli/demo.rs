@@ -83,6 +83,7 @@ fn plan_args(a: &DemoArgs) -> Result<PlanArgs, (u8, String)> {
         backends: BackendArgs::builtin(),
         seed: 0,
         dreams: 1,
+        score_all_dreams: false,
         // The built-in dreamer is cheap and deterministic: the demo always runs it.
         no_cache: true,
         cache_dir: None,

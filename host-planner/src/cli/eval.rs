@@ -73,6 +73,7 @@ pub fn run(a: &EvalArgs) -> ExitCode {
         refiner: a.backends.refiner(),
         dreamer: a.backends.dreamer(),
         dreams: a.dreams,
+        dream_servers: &a.backends.dream_servers,
         detector,
         settings: e.settings(created_unix_ms),
         thresholds: host_planner::verify::Thresholds::default(),

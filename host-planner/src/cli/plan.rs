@@ -41,6 +41,10 @@ pub struct PlanArgs {
     /// candidate's verdict is in report.json's `candidates` (the others under OUT/candidates/).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
     pub dreams: u32,
+    /// With --dreams N: dream all N and keep the pass whose path ends nearest the goal, instead of
+    /// stopping at the first pass.
+    #[arg(long)]
+    pub score_all_dreams: bool,
     /// Generate a new dream even when the cache holds one for the same request.
     #[arg(long)]
     pub no_cache: bool,
@@ -79,6 +83,8 @@ pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
         refresh_cache: a.no_cache,
         seed: a.seed,
         dreams: a.dreams,
+        score_all_dreams: a.score_all_dreams,
+        dream_servers: &a.backends.dream_servers,
         thresholds: host_planner::verify::Thresholds::default(),
         detector,
         boxes: a.detector.boxes.clone(),

@@ -283,7 +283,7 @@ pub fn backend_by_name(name: &str, options: &[String]) -> Result<Box<dyn Dreamer
 }
 
 /// A dreaming backend.
-pub trait Dreamer {
+pub trait Dreamer: Send + Sync {
     /// Backend name, as used on the command line (`"cosmos"`, `"builtin"`).
     fn name(&self) -> &str;
 

@@ -126,6 +126,8 @@ pub struct EvalRequest<'a> {
     pub dreamer: BackendChoice<'a>,
     /// Dream candidates per trial (`plan --dreams`).
     pub dreams: u32,
+    /// Dream servers for the candidates (as `plan --dream-server`).
+    pub dream_servers: &'a [String],
     /// The detector.
     pub detector: DetectorConfig,
     /// The extraction's settings.
@@ -275,6 +277,8 @@ fn run_trial(req: &EvalRequest<'_>, s: &ScenarioDir, t: u32) -> Result<Trial, Ev
         refresh_cache: true,
         seed: u64::from(t),
         dreams: req.dreams,
+        score_all_dreams: false,
+        dream_servers: req.dream_servers,
         thresholds: req.thresholds,
         detector: req.detector.clone(),
         boxes: None,

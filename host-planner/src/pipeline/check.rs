@@ -18,7 +18,7 @@ use super::observe::{Inputs, Observed};
 use crate::camera_motion::MotionStatus;
 use crate::geometry::ground_pose::GroundPose;
 use crate::trajectory::BoxSource;
-use crate::verify::{verify, Evidence, FrameEvidence, Limits, Verification};
+use crate::verify::{verify, Evidence, FrameEvidence, Limits, ObjectEvidence, Verification};
 
 /// Runs the dream check (see the module doc).
 pub fn check(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: &Located) -> Verification {
@@ -61,6 +61,7 @@ pub fn check(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: 
             }
         })
         .collect();
+    let objects = object_evidence(req, inputs, seen, found);
     let l = &req.robot.limits;
     let evidence = Evidence {
         frames: &frames,
@@ -69,6 +70,48 @@ pub fn check(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: 
         goal: req.expect.goal,
         obstacles: &req.expect.obstacles,
         require_rest: req.expect.require_rest,
+        objects: &objects,
     };
     verify(&evidence, &req.expect.thresholds)
+}
+
+/// The task's objects found again in the clip's last frame: segmented there (the robot's last box
+/// left out), placed on the ground through that frame's camera, and matched by colour to where
+/// the photo shows each. An object whose place falls outside the frame or inside the robot's box
+/// is hidden, not judged.
+fn object_evidence(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: &Located) -> Vec<ObjectEvidence> {
+    let known = &req.expect.objects;
+    let (Some(rgb), Some(pose)) = (seen.last_rgb.as_ref(), seen.poses.last()) else { return Vec::new() };
+    if known.is_empty() {
+        return Vec::new();
+    }
+    let (w, h) = (inputs.info.width, inputs.info.height);
+    let Some(img) = image::RgbImage::from_raw(w, h, rgb.clone()) else { return Vec::new() };
+    let plane = pose.plan_frame();
+    let robot_box = found.observations.last().and_then(|o| o.bbox).map(|b| {
+        let (gx, gy) = (0.15 * (b.u_max_px - b.u_min_px), 0.15 * (b.v_max_px - b.v_min_px));
+        [b.u_min_px - gx, b.v_min_px - gy, b.u_max_px + gx, b.v_max_px + gy]
+    });
+    let seg = crate::offline::scene::SegmentConfig { exclude_px: robot_box.into_iter().collect(), ..Default::default() };
+    let objects = crate::offline::scene::find_objects(&img, &inputs.camera, &plane, &seg);
+    known
+        .iter()
+        .map(|k| {
+            let px = plane.pixel_from_ground(&inputs.camera, k.x_m, k.y_m).ok();
+            let in_view = px.is_some_and(|p| p.x >= 0.0 && p.y >= 0.0 && p.x < f64::from(w) && p.y < f64::from(h));
+            let behind_robot = match (px, robot_box) {
+                (Some(p), Some(b)) => p.x >= b[0] && p.x <= b[2] && p.y >= b[1] && p.y <= b[3],
+                _ => false,
+            };
+            let shift_m = objects
+                .iter()
+                .filter(|o| o.colour.as_str() == k.colour)
+                .map(|o| {
+                    let c = o.footprint.centre();
+                    (c[0] - k.x_m).hypot(c[1] - k.y_m)
+                })
+                .min_by(f64::total_cmp);
+            ObjectEvidence { name: k.name.clone(), shift_m, hidden: !in_view || (behind_robot && shift_m.is_none_or(|d| d > 0.25)) }
+        })
+        .collect()
 }

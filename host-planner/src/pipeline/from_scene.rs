@@ -80,8 +80,16 @@ pub struct PlanRequest<'a> {
     /// Generation seed (candidate `k` of `dreams` uses `seed + k`).
     pub seed: u64,
     /// Dream up to this many candidates (at least 1), stopping at the first the dream check
-    /// accepts; each candidate's verdict is in report.json's `candidates`.
+    /// accepts (unless `score_all_dreams`); each candidate's verdict is in report.json's
+    /// `candidates`.
     pub dreams: u32,
+    /// Dream every candidate and keep the best that passes (the one whose path ends nearest the
+    /// goal; on a tie, the lowest index) instead of stopping at the first pass.
+    pub score_all_dreams: bool,
+    /// Dream servers to run candidates on in parallel, each `LABEL[:KEY=VALUE,...]`: the label
+    /// names it in the report, the options are added to the dreamer's for that server (e.g.
+    /// `gpu1:base_url=http://gpu1:8000`). Empty: one dreamer with the dreamer's options.
+    pub dream_servers: &'a [String],
     /// The dream check's bounds.
     pub thresholds: crate::verify::Thresholds,
     /// The detector (the built-in refiner finds the robot with it too).
@@ -187,12 +195,7 @@ pub fn plan_from_scene(mut req: PlanRequest<'_>) -> Result<ExtractOutcome, PlanE
         return Err(PipelineError::Detect(DetectError::ModelNotFound { path: model }).into());
     }
     let refiner = crate::refine::backend_by_name(req.refiner.name, req.refiner.options, &req.detector)?;
-    let dreamer = crate::dream::backend_by_name(req.dreamer.name, req.dreamer.options)?;
-    // Content-addressed cache: the same scene, prompt, seed, model and settings never pay twice.
-    let dreamer: Box<dyn Dreamer> = match req.dream_cache.clone() {
-        Some(dir) => Box::new(CachedDreamer::new(dreamer, DreamCache::new(dir), req.refresh_cache)),
-        None => dreamer,
-    };
+    let servers = dream_servers(&req)?;
     (req.note)(&format!("refine ({}): {}", refiner.name(), req.prompt));
     let t = Instant::now();
     let refine_req = RefineRequest { scene_path: req.scene_image, scene_bytes: &scene_bytes, command: req.prompt, robot: req.robot, camera: req.camera, cancel: req.cancel };
@@ -203,45 +206,172 @@ pub fn plan_from_scene(mut req: PlanRequest<'_>) -> Result<ExtractOutcome, PlanE
     };
     let refine_s = t.elapsed().as_secs_f64();
     (req.note)(&format!("refined: {}", task.prompt));
+    dream_candidates(&mut req, &servers, &task, refine_s)
+}
+
+/// A dreamer on one server.
+struct Server {
+    label: String,
+    dreamer: Box<dyn Dreamer>,
+}
+
+/// The dreamers: one per `--dream-server`, or one (`local`) with the dreamer's options. Each is
+/// wrapped in the dream cache when there is one.
+fn dream_servers(req: &PlanRequest<'_>) -> Result<Vec<Server>, PlanError> {
+    let specs: Vec<(String, Vec<String>)> = if req.dream_servers.is_empty() {
+        vec![("local".to_string(), Vec::new())]
+    } else {
+        req.dream_servers
+            .iter()
+            .map(|spec| {
+                let (label, opts) = spec.split_once(':').unwrap_or((spec.as_str(), ""));
+                let label = label.trim();
+                if label.is_empty() {
+                    return Err(PlanError::DreamerSetup(crate::dream::BackendError::Setup(DreamError::Config {
+                        field: "--dream-server".into(),
+                        reason: format!("{spec:?} has no label (want LABEL[:KEY=VALUE,...])"),
+                    })));
+                }
+                Ok((label.to_string(), opts.split(',').map(str::trim).filter(|o| !o.is_empty()).map(String::from).collect()))
+            })
+            .collect::<Result<_, _>>()?
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    let mut servers = Vec::new();
+    for (label, extra) in specs {
+        if !seen.insert(label.clone()) {
+            return Err(PlanError::DreamerSetup(crate::dream::BackendError::Setup(DreamError::Config {
+                field: "--dream-server".into(),
+                reason: format!("the label {label:?} is given twice"),
+            })));
+        }
+        let options: Vec<String> = req.dreamer.options.iter().cloned().chain(extra).collect();
+        let dreamer = crate::dream::backend_by_name(req.dreamer.name, &options)?;
+        // Content-addressed cache: the same scene, prompt, seed, model and settings never pay twice.
+        let dreamer: Box<dyn Dreamer> = match req.dream_cache.clone() {
+            Some(dir) => Box::new(CachedDreamer::new(dreamer, DreamCache::new(dir), req.refresh_cache)),
+            None => dreamer,
+        };
+        servers.push(Server { label, dreamer });
+    }
+    Ok(servers)
+}
+
+/// What a worker hands back: the candidate, its server, the dream (or why it failed), seconds.
+type Dreamt = (u32, String, Result<Dream, PlanError>, f64);
+
+/// Dreams the candidates on the servers in parallel (each server one dream at a time, candidates
+/// handed out in index order) and checks each on this thread as it arrives. Without
+/// `score_all_dreams`, no new dream starts once one passes; the dreams in flight are finished and
+/// checked too, and the accepted candidate with the lowest index wins, so the choice does not
+/// depend on which server was faster. With it, every candidate is dreamt and the pass whose path
+/// ends nearest the goal wins (ties: the lowest index).
+fn dream_candidates(req: &mut PlanRequest<'_>, servers: &[Server], task: &crate::refine::RefinedTask, refine_s: f64) -> Result<ExtractOutcome, PlanError> {
+    use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
     let n = req.dreams.max(1);
+    let folder = |k: u32| if n == 1 { req.out.to_path_buf() } else { req.out.join("candidates").join(k.to_string()) };
+    let folders: Vec<PathBuf> = (0..n).map(folder).collect();
+    let next = AtomicU32::new(0);
+    let stop = AtomicBool::new(false);
+    let (tx, rx) = std::sync::mpsc::channel::<Dreamt>();
+    let (scene_image, camera, robot, cancel, seed0, score_all) = (req.scene_image, req.camera, req.robot, req.cancel, req.seed, req.score_all_dreams);
     let mut candidates: Vec<Candidate> = Vec::new();
-    for k in 0..n {
-        // One candidate: the whole run in `out` (and its dream in `out/dream`) when one dream is
-        // asked for, else in `out/candidates/<k>`, moved up to `out` when it is accepted.
-        let out = if n == 1 { req.out.to_path_buf() } else { req.out.join("candidates").join(k.to_string()) };
-        let seed = req.seed.wrapping_add(u64::from(k));
-        let t = Instant::now();
-        let result = candidate(&mut req, dreamer.as_ref(), &task, refine_s, seed, &out);
-        let seconds = t.elapsed().as_secs_f64();
-        match result {
-            Ok(mut outcome) => {
-                candidates.push(Candidate { index: k, seed, accepted: true, reason: None, seconds, folder: out.display().to_string() });
-                (req.note)(&format!("dream {}/{n} (seed {seed}) accepted", k + 1));
-                if n > 1 {
-                    outcome.files = promote(&out, req.out)?;
-                    for c in &mut candidates {
-                        if c.index == k {
-                            c.folder = req.out.display().to_string();
-                        }
+    let mut accepted: Vec<(u32, ExtractOutcome)> = Vec::new();
+    let mut first_error: Option<(u32, PlanError)> = None;
+    let mut last_rejection: Option<(PathBuf, Box<crate::verify::Verification>)> = None;
+    std::thread::scope(|scope| {
+        for server in servers {
+            let (tx, next, stop, folders) = (tx.clone(), &next, &stop, &folders);
+            scope.spawn(move || loop {
+                if stop.load(Ordering::SeqCst) || cancel.is_cancelled() {
+                    break;
+                }
+                let k = next.fetch_add(1, Ordering::SeqCst);
+                if k >= n {
+                    break;
+                }
+                let seed = seed0.wrapping_add(u64::from(k));
+                let t = Instant::now();
+                let dream_dir = folders[k as usize].join("dream");
+                let dream_req = DreamRequest { scene_path: scene_image, task, camera, robot, seed, out_dir: &dream_dir, cancel };
+                let result = match server.dreamer.dream(&dream_req) {
+                    Ok(d) => Ok(d),
+                    Err(DreamError::Cancelled) => Err(PlanError::Cancelled),
+                    Err(source) => Err(PlanError::Dream { backend: server.dreamer.name().to_string(), source }),
+                };
+                if tx.send((k, server.label.clone(), result, t.elapsed().as_secs_f64())).is_err() {
+                    break;
+                }
+            });
+        }
+        drop(tx);
+        for (k, label, result, dream_s) in rx {
+            let seed = seed0.wrapping_add(u64::from(k));
+            let out = &folders[k as usize];
+            (req.note)(&format!("dream {}/{n} (seed {seed}) on {label}: {dream_s:.1} s", k + 1));
+            let t = Instant::now();
+            let checked = result.and_then(|dream| extract_candidate(req, task, dream, refine_s, dream_s, out));
+            let seconds = dream_s + t.elapsed().as_secs_f64();
+            let mut c = Candidate { index: k, seed, server: label, accepted: false, reason: None, dream_s, seconds, folder: out.display().to_string() };
+            match checked {
+                Ok(outcome) => {
+                    (req.note)(&format!("dream {}/{n} (seed {seed}) accepted", k + 1));
+                    c.accepted = true;
+                    accepted.push((k, outcome));
+                    if !score_all {
+                        stop.store(true, Ordering::SeqCst);
                     }
                 }
-                outcome.report.candidates = candidates;
-                crate::report::write_bytes(&req.out.join("report.json"), outcome.report.to_json().map_err(PipelineError::from)?.as_bytes()).map_err(PipelineError::from)?;
-                return Ok(outcome);
-            }
-            Err(PlanError::Extract(PipelineError::DreamRejected { out: o, verification })) => {
-                (req.note)(&format!("dream {}/{n} (seed {seed}) {}", k + 1, verification.summary()));
-                candidates.push(Candidate { index: k, seed, accepted: false, reason: Some(verification.summary()), seconds, folder: o.display().to_string() });
-                if k + 1 == n {
-                    write_candidates(req.out, &candidates)?;
-                    return Err(PipelineError::DreamRejected { out: o, verification }.into());
+                Err(PlanError::Extract(PipelineError::DreamRejected { out: o, verification })) => {
+                    (req.note)(&format!("dream {}/{n} (seed {seed}) {}", k + 1, verification.summary()));
+                    c.reason = Some(verification.summary());
+                    c.folder = o.display().to_string();
+                    last_rejection = Some((o, verification));
+                }
+                Err(e) => {
+                    // A failed dream or extraction stops the run (as it would with one dream).
+                    c.reason = Some(e.to_string());
+                    stop.store(true, Ordering::SeqCst);
+                    if first_error.as_ref().is_none_or(|(i, _)| k < *i) {
+                        first_error = Some((k, e));
+                    }
                 }
             }
-            Err(e) => return Err(e),
+            candidates.push(c);
+        }
+    });
+    candidates.sort_by_key(|c| c.index);
+    if let Some((_, e)) = first_error {
+        write_candidates(req.out, &candidates)?;
+        return Err(e);
+    }
+    let best = if score_all {
+        let end_error = |o: &ExtractOutcome| {
+            o.report.verification.as_ref().and_then(|v| v.checks.iter().find(|c| c.check == crate::verify::CheckKind::EndsAtGoal).map(|c| c.figure)).unwrap_or(f64::INFINITY)
+        };
+        accepted.iter().enumerate().min_by(|a, b| end_error(&a.1 .1).total_cmp(&end_error(&b.1 .1)).then(a.1 .0.cmp(&b.1 .0))).map(|(i, _)| i)
+    } else {
+        accepted.iter().enumerate().min_by_key(|(_, (k, _))| *k).map(|(i, _)| i)
+    };
+    let Some(best) = best else {
+        write_candidates(req.out, &candidates)?;
+        return Err(match last_rejection {
+            Some((out, verification)) => PipelineError::DreamRejected { out, verification }.into(),
+            None => PlanError::Cancelled,
+        });
+    };
+    let (k, mut outcome) = accepted.swap_remove(best);
+    if n > 1 {
+        outcome.files = promote(&folders[k as usize], req.out)?;
+        for c in &mut candidates {
+            if c.index == k {
+                c.folder = req.out.display().to_string();
+            }
         }
     }
-    // n >= 1: the loop returned.
-    Err(PlanError::Cancelled)
+    outcome.report.candidates = candidates;
+    crate::report::write_bytes(&req.out.join("report.json"), outcome.report.to_json().map_err(PipelineError::from)?.as_bytes()).map_err(PipelineError::from)?;
+    Ok(outcome)
 }
 
 /// One dream candidate's verdict (report.json's `candidates`).
@@ -251,10 +381,14 @@ pub struct Candidate {
     pub index: u32,
     /// Its seed.
     pub seed: u64,
+    /// The dream server it ran on (`local` without `--dream-server`).
+    pub server: String,
     /// Whether the dream check accepted it.
     pub accepted: bool,
     /// Why it was rejected.
     pub reason: Option<String>,
+    /// Dream time, s.
+    pub dream_s: f64,
     /// Dream and extraction time, s.
     pub seconds: f64,
     /// Where its outputs are.
@@ -284,18 +418,8 @@ fn promote(from: &Path, out: &Path) -> Result<Vec<PathBuf>, PlanError> {
     Ok(files)
 }
 
-/// Dreams one candidate with `seed` into `out/dream` and extracts it into `out`.
-fn candidate(req: &mut PlanRequest<'_>, dreamer: &dyn Dreamer, task: &crate::refine::RefinedTask, refine_s: f64, seed: u64, out: &Path) -> Result<ExtractOutcome, PlanError> {
-    let dream_dir = out.join("dream");
-    (req.note)(&format!("dream ({}, seed {seed}) into {}", dreamer.name(), dream_dir.display()));
-    let t = Instant::now();
-    let dream_req = DreamRequest { scene_path: req.scene_image, task, camera: req.camera, robot: req.robot, seed, out_dir: &dream_dir, cancel: req.cancel };
-    let dream = match dreamer.dream(&dream_req) {
-        Ok(d) => d,
-        Err(DreamError::Cancelled) => return Err(PlanError::Cancelled),
-        Err(source) => return Err(PlanError::Dream { backend: dreamer.name().to_string(), source }),
-    };
-    let dream_s = t.elapsed().as_secs_f64();
+/// Extracts one candidate's dream into `out` (the dream is in `out/dream`) and checks it.
+fn extract_candidate(req: &mut PlanRequest<'_>, task: &crate::refine::RefinedTask, dream: Dream, refine_s: f64, dream_s: f64, out: &Path) -> Result<ExtractOutcome, PlanError> {
     let frame_camera = dream_camera(req.camera, &dream);
     let s = req.settings.clone();
     let video = dream.video.clone();

@@ -78,6 +78,8 @@ pub struct Observed {
     pub poses: Vec<CameraPoseEstimate>,
     /// The first frame, RGB.
     pub first_rgb: Option<Vec<u8>>,
+    /// The last frame, RGB (the dream check looks for the scene's objects in it).
+    pub last_rgb: Option<Vec<u8>>,
 }
 
 /// Where a frame's detections come from.
@@ -117,7 +119,7 @@ pub fn observe(req: &mut ExtractRequest<'_>, inputs: &Inputs, timer: &mut Timer)
     let t = timer.start();
     let total = inputs.info.frame_count;
     let mut motion = CameraMotionEstimator::new(&inputs.camera, &inputs.first, req.camera_motion);
-    let mut seen = Observed { per_frame: Vec::new(), poses: Vec::new(), first_rgb: None };
+    let mut seen = Observed { per_frame: Vec::new(), poses: Vec::new(), first_rgb: None, last_rgb: None };
     // The decoder was opened above; this is the estimator's set-up.
     timer.add("camera_motion", t);
     loop {
@@ -136,8 +138,9 @@ pub fn observe(req: &mut ExtractRequest<'_>, inputs: &Inputs, timer: &mut Timer)
         let pose = motion.push_rgb(frame.width as usize, frame.height as usize, &frame.data, &masks)?;
         timer.add("camera_motion", t);
         if seen.first_rgb.is_none() {
-            seen.first_rgb = Some(frame.data);
+            seen.first_rgb = Some(frame.data.clone());
         }
+        seen.last_rgb = Some(frame.data);
         seen.per_frame.push(dets);
         seen.poses.push(pose);
         (req.progress)("detect + camera motion", seen.per_frame.len() as u64, total);

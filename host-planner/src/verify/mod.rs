@@ -169,6 +169,11 @@ pub struct Thresholds {
     /// width (default 0.5: the body overlaps the footprint by at most half its width before
     /// it counts as driving through it; the recovered centre is uncertain by a few cm).
     pub min_clearance_half_widths: f64,
+    /// A known object (from the task's grounding) may appear this far from where the photo shows
+    /// it in the clip's last frame, m (default 0.25 m: the objects' ground positions from
+    /// segmentation are good to a few cm; a world model that moves or melts an object moves it
+    /// further).
+    pub max_object_shift_m: f64,
 }
 
 impl Default for Thresholds {
@@ -189,6 +194,7 @@ impl Default for Thresholds {
             rest_speed_fraction: 0.15,
             rest_speed_min_m_s: 0.05,
             min_clearance_half_widths: 0.5,
+            max_object_shift_m: 0.25,
         }
     }
 }
@@ -204,8 +210,35 @@ pub struct Expectation {
     /// Whether the robot must be at rest at the end (a dream of a task, or a video with an
     /// expected goal: a clip that ends mid-motion did not finish the action).
     pub require_rest: bool,
+    /// The objects the photo shows (colour and ground position), to find again in the clip.
+    pub objects: Vec<KnownObject>,
     /// The bounds.
     pub thresholds: Thresholds,
+}
+
+/// An object the scene photo shows, plan frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KnownObject {
+    /// Its label, e.g. "blue box".
+    pub name: String,
+    /// Its colour name, e.g. "blue".
+    pub colour: String,
+    /// Ground position, m.
+    pub x_m: f64,
+    /// Ground position, m.
+    pub y_m: f64,
+}
+
+/// Where a known object was found again in the clip's last frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectEvidence {
+    /// Its label.
+    pub name: String,
+    /// Distance from where the photo shows it to the nearest object of its colour found in the
+    /// last frame, m; `None`: no object of its colour was found there.
+    pub shift_m: Option<f64>,
+    /// It cannot be seen in the last frame (out of view, or behind the robot): not judged.
+    pub hidden: bool,
 }
 
 /// Everything the checks look at.
@@ -223,6 +256,8 @@ pub struct Evidence<'a> {
     pub obstacles: &'a [Footprint],
     /// Whether to check that the robot is at rest at the end.
     pub require_rest: bool,
+    /// The known objects found again in the last frame (empty: not checked).
+    pub objects: &'a [ObjectEvidence],
 }
 
 /// Which rule a check applies.
@@ -253,6 +288,8 @@ pub enum CheckKind {
     AtRest,
     /// The path does not run through an object.
     NoCollision,
+    /// The objects stay where the photo shows them.
+    StaticObjects,
 }
 
 /// One check's outcome.
@@ -554,6 +591,24 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
             ),
         ));
     }
+    let judged: Vec<&ObjectEvidence> = e.objects.iter().filter(|o| !o.hidden).collect();
+    if !judged.is_empty() {
+        let vanished: Vec<&str> = judged.iter().filter(|o| o.shift_m.is_none()).map(|o| o.name.as_str()).collect();
+        let worst = judged.iter().filter_map(|o| o.shift_m.map(|d| (d, o.name.as_str()))).max_by(|a, b| a.0.total_cmp(&b.0));
+        let figure = worst.map_or(0.0, |w| w.0);
+        let mut detail = match worst {
+            Some((d, name)) => format!("the objects stay where the photo shows them: largest shift {d:.2} m ({name}) in the last frame (at most {:.2} m)", th.max_object_shift_m),
+            None => "no object of the photo was found again in the last frame".to_string(),
+        };
+        if !vanished.is_empty() {
+            detail.push_str(&format!("; not found in the last frame: {}", vanished.join(", ")));
+        }
+        let hidden = e.objects.len() - judged.len();
+        if hidden > 0 {
+            detail.push_str(&format!("; {hidden} out of view or behind the robot, not judged"));
+        }
+        checks.push(check(CheckKind::StaticObjects, figure, th.max_object_shift_m, "m", vanished.is_empty() && figure <= th.max_object_shift_m, detail));
+    }
     let passed = checks.iter().all(|c| c.passed);
     Verification { passed, checks, thresholds: *th }
 }
@@ -594,7 +649,16 @@ pub fn expectation_from_task(
         let reach = radius(t) + 0.5 * robot_length_m + task.stop_distance_m.unwrap_or(0.3) + TARGET_SLACK_M;
         Some(GoalRegion { x_m: x, y_m: y, radius_m: reach })
     });
-    Expectation { goal, obstacles, require_rest: true, thresholds }
+    let objects = task
+        .grounding
+        .iter()
+        .filter(|g| g.role != ObjectRole::Robot)
+        .filter_map(|g| {
+            let [x, y] = g.object.ground_m?;
+            Some(KnownObject { name: g.object.label.clone(), colour: g.object.colour.clone()?, x_m: x, y_m: y })
+        })
+        .collect();
+    Expectation { goal, obstacles, require_rest: true, objects, thresholds }
 }
 
 /// See [`expectation_from_task`], m.
@@ -634,7 +698,28 @@ mod tests {
     }
 
     fn run(frames: &[FrameEvidence], goal: Option<GoalRegion>, obstacles: &[Footprint]) -> Verification {
-        verify(&Evidence { frames, limits: LIMITS, half_width_m: 0.22, goal, obstacles, require_rest: true }, &Thresholds::default())
+        verify(&Evidence { frames, limits: LIMITS, half_width_m: 0.22, goal, obstacles, require_rest: true, objects: &[] }, &Thresholds::default())
+    }
+
+    #[test]
+    fn objects_that_move_or_vanish_fail_and_hidden_ones_are_not_judged() {
+        let frames = good();
+        let ev = |name: &str, shift_m: Option<f64>, hidden: bool| ObjectEvidence { name: name.into(), shift_m, hidden };
+        let judge = |objects: &[ObjectEvidence]| {
+            verify(&Evidence { frames: &frames, limits: LIMITS, half_width_m: 0.22, goal: None, obstacles: &[], require_rest: true, objects }, &Thresholds::default())
+        };
+        let v = judge(&[ev("red box", Some(0.04), false), ev("blue box", None, true)]);
+        assert!(v.passed, "{}", v.summary());
+        let c = v.checks.iter().find(|c| c.check == CheckKind::StaticObjects).unwrap();
+        assert!(c.detail.contains("1 out of view"), "{}", c.detail);
+        let v = judge(&[ev("red box", Some(0.6), false)]);
+        assert_eq!(failed(&v), [CheckKind::StaticObjects]);
+        let v = judge(&[ev("red box", Some(0.02), false), ev("green cylinder", None, false)]);
+        assert_eq!(failed(&v), [CheckKind::StaticObjects]);
+        assert!(v.summary().contains("not found in the last frame: green cylinder"), "{}", v.summary());
+        // Nothing to judge: no check.
+        let v = judge(&[ev("red box", None, true)]);
+        assert!(v.checks.iter().all(|c| c.check != CheckKind::StaticObjects));
     }
 
     fn failed(v: &Verification) -> Vec<CheckKind> {
