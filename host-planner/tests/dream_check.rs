@@ -97,6 +97,9 @@ fn good_dreams_pass_and_every_fault_is_rejected_by_its_check() {
         ("grow", "ugv-cylinder", "apparent_size"),
         ("shake", "ugv-red-blue", "scene_still"),
         ("vanish", "ugv-cylinder", "longest_gap"),
+        // (On ugv-red-blue the camera-motion fit follows the sliding red box, the floor having
+        // few features of its own, and fit_residual rejects it instead.)
+        ("slide", "quadruped-obstacles", "static_objects"),
     ];
     for (fault, name, check) in cases {
         let out = base.join(format!("{fault}-{name}"));

@@ -335,7 +335,7 @@ fn composite(frame: &mut RgbImage, sprite: &Sprite, from: [f64; 4], to: [f64; 4]
     let (sw, sh) = ((sprite.rect[2] - sprite.rect[0]) as usize, (sprite.rect[3] - sprite.rect[1]) as usize);
     for v in dr[1]..dr[3] {
         for u in dr[0]..dr[2] {
-            if occ[(v * w + u) as usize] {
+            if occ.get((v * w + u) as usize).copied().unwrap_or(false) {
                 continue;
             }
             // Inverse map to the sprite (nearest pixel).
@@ -449,6 +449,17 @@ fn wrong_target(task: &crate::refine::RefinedTask) -> Option<crate::refine::Refi
     t.target = Some(other.0.object.clone());
     t.avoid.retain(|a| a.label != other.0.object.label);
     Some(t)
+}
+
+/// The object `fault=slide` moves: the first that is not the task's target (the target itself
+/// when it is alone).
+fn slide_object(objects: &[GroundObject], task: &crate::refine::RefinedTask) -> Option<usize> {
+    let target = task.target.as_ref().and_then(|t| t.ground_m);
+    let is_target = |o: &GroundObject| target.is_some_and(|g| {
+        let c = o.footprint.centre();
+        (c[0] - g[0]).hypot(c[1] - g[1]) < 0.25
+    });
+    objects.iter().position(|o| !is_target(o)).or(if objects.is_empty() { None } else { Some(0) })
 }
 
 fn write_text(path: &Path, text: &str) -> Result<(), DreamError> {
@@ -576,6 +587,25 @@ impl Dreamer for BuiltinDreamer {
         let mut background = frame0.clone();
         fill_from_sides(&mut background, hole, &keep_out, &protect);
         let sprite = cut_sprite(&frame0, &background, hole, &protect);
+        // fault=slide: an object (not the target, when there is another) is cut out of the
+        // background and drawn sliding sideways.
+        let slider = (fault == Some(DreamFault::Slide)).then(|| slide_object(&objects, req.task)).flatten().map(|j| {
+            let o = &objects[j];
+            let rect = clip_rect([o.bbox_px[0] - 8.0, o.bbox_px[1] - 8.0, o.bbox_px[2] + 8.0, o.bbox_px[3] + 8.0], cfg.width, cfg.height);
+            let mut others = vec![false; protect.len()];
+            for (_, q) in objects.iter().enumerate().filter(|(k, _)| *k != j) {
+                for &p in &q.blob.pixels {
+                    others[p as usize] = true;
+                }
+            }
+            let keep: Vec<[u32; 4]> = objects.iter().enumerate().filter(|(k, _)| *k != j).map(|(_, q)| clip_rect(q.bbox_px, cfg.width, cfg.height)).collect();
+            let before = background.clone();
+            fill_from_sides(&mut background, rect, &keep, &others);
+            let sprite = cut_sprite(&before, &background, rect, &others);
+            let r = [f64::from(rect[0]), f64::from(rect[1]), f64::from(rect[2]), f64::from(rect[3])];
+            let away = if 0.5 * (r[0] + r[2]) < 0.5 * f64::from(cfg.width) { -1.0 } else { 1.0 };
+            (sprite, r, away * (r[2] - r[0]))
+        });
         let occluders: Vec<Occluder> = objects
             .iter()
             .map(|o| Occluder { range_m: o.footprint.centre()[0].hypot(o.footprint.centre()[1]), pixels: o.blob.pixels.clone() })
@@ -596,6 +626,10 @@ impl Dreamer for BuiltinDreamer {
                 return Err(DreamError::Cancelled);
             }
             let mut frame = background.clone();
+            if let Some((s, r, width)) = &slider {
+                let dx = width * faults::slide_fraction(i, motion.frames.len());
+                composite(&mut frame, s, *r, [r[0] + dx, r[1], r[2] + dx, r[3]], &[]);
+            }
             let robot_range = pose.x.hypot(pose.y);
             let mut occ = vec![false; npx];
             for o in occluders.iter().filter(|o| o.range_m < robot_range) {

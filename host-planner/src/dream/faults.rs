@@ -14,6 +14,7 @@
 //! | `grow` | it grows steadily to 1.7 × its size by mid-clip, and stays so | `apparent_size` |
 //! | `shake` | the background wobbles non-rigidly (rows shift by a few px, a new phase each frame) | `scene_still` |
 //! | `vanish` | it is not drawn for 35–65 % of the clip | `longest_gap` |
+//! | `slide` | an object other than the target (else the target) slides sideways by 1.5 × its width over the clip | `static_objects` |
 //!
 //! `fault-seeds=0,1` applies the fault only to dreams with those seeds (`plan --dreams N`
 //! dreams candidate k with seed + k), so a test can make the first dreams bad and a later one good.
@@ -38,12 +39,14 @@ pub enum DreamFault {
     Shake,
     /// Vanishes for a while.
     Vanish,
+    /// An object slides away.
+    Slide,
 }
 
 impl DreamFault {
     /// Every fault, in the table's order.
-    pub const ALL: [DreamFault; 7] =
-        [Self::StopShort, Self::WrongObject, Self::ThroughObstacle, Self::Teleport, Self::Grow, Self::Shake, Self::Vanish];
+    pub const ALL: [DreamFault; 8] =
+        [Self::StopShort, Self::WrongObject, Self::ThroughObstacle, Self::Teleport, Self::Grow, Self::Shake, Self::Vanish, Self::Slide];
 
     /// Its option value.
     pub fn name(self) -> &'static str {
@@ -55,6 +58,7 @@ impl DreamFault {
             Self::Grow => "grow",
             Self::Shake => "shake",
             Self::Vanish => "vanish",
+            Self::Slide => "slide",
         }
     }
 
@@ -125,7 +129,7 @@ pub fn apply_to_motion(fault: DreamFault, motion: &mut DreamMotion) {
                 p.y += 0.8 * p.yaw.cos();
             }
         }
-        DreamFault::WrongObject | DreamFault::Grow | DreamFault::Shake | DreamFault::Vanish => {}
+        DreamFault::WrongObject | DreamFault::Grow | DreamFault::Shake | DreamFault::Vanish | DreamFault::Slide => {}
     }
 }
 
@@ -137,6 +141,12 @@ pub fn draws_robot(fault: Option<DreamFault>, i: usize, n: usize) -> bool {
 /// The robot's drawn size factor in frame `i` of `n`.
 pub fn size_factor(fault: Option<DreamFault>, i: usize, n: usize) -> f64 {
     if fault == Some(DreamFault::Grow) { 1.0 + 0.7 * (2.0 * i as f64 / (n.max(2) - 1) as f64).min(1.0) } else { 1.0 }
+}
+
+/// The `slide` fault's sideways offset of the sliding object in frame `i` of `n`, in units of
+/// its image width (0 at the start, 1.5 at the end; it moves away from the image centre).
+pub fn slide_fraction(i: usize, n: usize) -> f64 {
+    1.5 * i as f64 / (n.max(2) - 1) as f64
 }
 
 /// Scales an image box `[u0, v0, u1, v1]` by `s` about its bottom centre (the ground contact).
