@@ -1,6 +1,6 @@
 //! `dreamtonav eval`: the paper's closed-loop table for this system, on any set of scenarios.
 //!
-//! * In: scenario folders (`scene.png`, `camera.toml`, `robot.toml`, `scenario.toml`:
+//! * In: scenario folders (`scene.png` or `scene.jpg`, `camera.toml`, `robot.toml`, `scenario.toml`:
 //!   [`hw_config::scenario::Scenario`]), trials per scenario, the backends and extraction
 //!   settings of `plan`, and the `dtn-robot` binary.
 //! * Out: per trial, the plan's folder and an [`Trial`] row; for the run, [`EvalReport`] —
@@ -52,7 +52,7 @@ pub enum EvalError {
         message: String,
     },
     /// No scenario found.
-    #[error("{}: no scenario folders (a folder with scene.png, camera.toml, robot.toml and scenario.toml, or folders of them)", dir.display())]
+    #[error("{}: no scenario folders (a folder with scene.png or scene.jpg, camera.toml, robot.toml and scenario.toml, or folders of them)", dir.display())]
     NoScenarios {
         /// The folder.
         dir: PathBuf,
@@ -83,20 +83,25 @@ pub struct ScenarioDir {
     pub robot: RobotConfig,
     /// `camera.toml`.
     pub camera: CameraConfig,
+    /// The scene photo: `scene.png`, `scene.jpg` or `scene.jpeg`.
+    pub scene: PathBuf,
 }
+
+/// The scene photo names a scenario folder may use, in the order they are looked for.
+pub const SCENE_FILES: [&str; 3] = ["scene.png", "scene.jpg", "scene.jpeg"];
 
 impl ScenarioDir {
     /// Loads the four files of one scenario folder.
     pub fn load(dir: &Path) -> Result<Self, EvalError> {
         let bad = |m: String| EvalError::Scenario { path: dir.to_path_buf(), message: m };
-        if !dir.join("scene.png").is_file() {
-            return Err(bad("scene.png is missing".into()));
-        }
+        let Some(scene) = SCENE_FILES.iter().map(|f| dir.join(f)).find(|p| p.is_file()) else {
+            return Err(bad("the scene photo is missing (scene.png, scene.jpg or scene.jpeg)".into()));
+        };
         let scenario = Scenario::load(dir.join("scenario.toml")).map_err(|e| bad(e.to_string()))?;
         let robot = RobotConfig::load(dir.join("robot.toml")).map_err(|e| bad(e.to_string()))?;
         let camera = CameraConfig::load(dir.join("camera.toml")).map_err(|e| bad(e.to_string()))?;
         let name = dir.file_name().map_or_else(|| "scenario".to_string(), |n| n.to_string_lossy().into_owned());
-        Ok(Self { dir: dir.to_path_buf(), name, scenario, robot, camera })
+        Ok(Self { dir: dir.to_path_buf(), name, scenario, robot, camera, scene })
     }
 }
 
@@ -265,7 +270,7 @@ fn run_trial(req: &EvalRequest<'_>, s: &ScenarioDir, t: u32) -> Result<Trial, Ev
     let mut quiet = |_: &str, _: u64, _: u64| {};
     let mut lines = |_: &str| {};
     let planned = plan_from_scene(PlanRequest {
-        scene_image: &s.dir.join("scene.png"),
+        scene_image: &s.scene,
         prompt: &s.scenario.prompt,
         robot_file: &s.dir.join("robot.toml"),
         robot: &s.robot,
