@@ -89,14 +89,46 @@ pub struct GroundedObject {
     pub object: SceneObject,
 }
 
-/// Which backend and model produced a result.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+/// Which backend and model produced a result, and (for a model server) how it was asked.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Provenance {
     /// Backend name (`"openai"`, `"builtin"`, …).
     pub backend: String,
     /// Model name as the backend knows it (`"Qwen/Qwen2.5-VL-7B-Instruct"`, …).
     pub model: String,
+    /// What the scene became before the model saw it (size, conversion); every pixel coordinate
+    /// in the task is already mapped back to the photo's pixels. `None` for the built-in.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scene_input: Option<crate::backend::scene::SceneInput>,
+    /// How structured output was obtained from the server. `None` for the built-in.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub structured_output: Option<StructuredOutput>,
+}
+
+/// How a VLM server was made to answer JSON: the response-format ladder `json_schema` →
+/// `json_object` → `none` (validated here either way), and what it took.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StructuredOutput {
+    /// The rung the accepted reply was asked with: `json_schema`, `json_object` or `none`.
+    pub used: String,
+    /// Rungs the server refused (HTTP 400/422), in order.
+    pub refused: Vec<RefusedFormat>,
+    /// Replies that failed validation and were asked again with the error.
+    pub invalid_replies: u32,
+}
+
+/// A response format a server refused.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RefusedFormat {
+    /// The rung: `json_schema` or `json_object`.
+    pub format: String,
+    /// The HTTP status (400 or 422).
+    pub status: u16,
+    /// The start of the server's answer.
+    pub message: String,
 }
 
 /// The refined task: prompt text for the dreamer plus structured intent.

@@ -253,15 +253,19 @@ fn http_500_is_retried_and_422_is_not() {
         other => panic!("expected Http 500, got {other:?}"),
     }
 
-    // vLLM answers 422 (or 400) when it cannot use the request, e.g. an unsupported schema.
-    let server = Server::start(3, |_, _| {
+    // vLLM answers 422 (or 400) when it cannot use the request, e.g. an unsupported schema: the
+    // response-format ladder tries json_object, then no format; a server refusing all three fails
+    // after those three requests, without backoff retries.
+    let server = Server::start(4, |_, _| {
         Reply::Status(422, "{\"detail\":[{\"type\":\"value_error\",\"loc\":[\"body\",\"response_format\"],\"msg\":\"unsupported JSON schema\"}]}".into())
     });
     match OpenAiRefiner::new(config(&server.base, Dialect::OpenAi)).unwrap().refine(&f.req()) {
-        Err(RefineError::Http { status: 422, attempts: 1, body_excerpt, .. }) => assert!(body_excerpt.contains("unsupported JSON schema")),
+        Err(RefineError::Http { status: 422, attempts: 1, body_excerpt, .. }) => {
+            assert!(body_excerpt.contains("unsupported JSON schema") && body_excerpt.contains("every response format"), "{body_excerpt}")
+        }
         other => panic!("expected Http 422, got {other:?}"),
     }
-    assert_eq!(server.seen().len(), 1, "a 422 must not be retried");
+    assert_eq!(server.seen().len(), 3, "one request per rung of the ladder, no retries");
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! The toolbox the model backends share (the VLM refiner and the Cosmos dreamers): the blocking
 //! HTTP client with timeouts and cancellation ([`http`]), the scene image's header ([`image`]),
-//! API keys that never print ([`ApiKey`]), `key=value` options ([`split_option`]) and message
+//! the scene's normalisation to 8-bit RGB within a backend's pixel budget ([`scene`]), API keys that never print ([`ApiKey`]), `key=value` options ([`split_option`]) and message
 //! excerpts.
 //!
 //! In: URLs, encoded images, option strings. Out: responses, image formats and sizes in pixels,
@@ -8,6 +8,7 @@
 
 pub mod http;
 pub mod image;
+pub mod scene;
 
 /// An API key read from the environment. Its `Debug` output never shows it.
 #[derive(Clone, PartialEq, Eq)]

@@ -542,7 +542,7 @@ impl Refiner for BuiltinRefiner {
             turn,
             turn_deg: (turn != TurnDirection::Straight).then_some(turn_deg),
             grounding,
-            provenance: Provenance { backend: "builtin".into(), model },
+            provenance: Provenance { backend: "builtin".into(), model, ..Provenance::default() },
         };
         if parsed.speed == SpeedWord::Default {
             fit_speed_to_dream(&mut task, &objects, &camera, &plan, req.robot, start, yaw0);

@@ -81,7 +81,7 @@ mod tests {
             turn: TurnDirection::Straight,
             turn_deg: None,
             grounding: vec![],
-            provenance: Provenance { backend: "t".into(), model: "t".into() },
+            provenance: Provenance { backend: "t".into(), model: "t".into(), ..Provenance::default() },
         }
     }
 

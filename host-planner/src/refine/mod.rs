@@ -35,7 +35,7 @@ use hw_config::{CameraConfig, RobotConfig};
 use serde::{Deserialize, Serialize};
 
 pub use crate::backend::split_option;
-pub use crate::task::{GroundedObject, ObjectRole, Provenance, RefinedTask, SceneObject, TurnDirection};
+pub use crate::task::{GroundedObject, ObjectRole, Provenance, RefinedTask, RefusedFormat, SceneObject, StructuredOutput, TurnDirection};
 pub use crate::cancel::CancelToken;
 
 /// Everything a refiner may look at.
@@ -310,7 +310,7 @@ mod tests {
             turn_deg: Some(30.0),
             grounding: vec![ReplyGrounded { role: ObjectRole::Robot, label: "robot".into(), colour: None, shape: None, image_px: Some([640.0, 600.0]), bbox_px: None }],
         }
-        .into_task("go to the blue box", Provenance { backend: "openai".into(), model: "m".into() })
+        .into_task("go to the blue box", Provenance { backend: "openai".into(), model: "m".into(), ..Provenance::default() })
     }
 
     #[test]

@@ -14,6 +14,22 @@
 //! * [`Dialect::Ollama`] (native API): `{base_url}/api/chat` with `format: <schema>`, the image in
 //!   the message's `images` list and `stream: false`.
 //!
+//! The scene is first normalised ([`crate::backend::scene`]): decoded, converted to 8-bit RGB and,
+//! above `max_pixels` (default [`DEFAULT_MAX_PIXELS`]), shrunk, so that a server neither refuses it
+//! for its context length (vLLM answers HTTP 400) nor shrinks it silently (Ollama's Qwen2.5-VL
+//! above 4,014,080 px) and answers coordinates in a frame the client never saw. The model is told
+//! the size it was sent and answers in it; every `image_px` and `bbox_px` is then mapped back to
+//! the photo's pixels, and the transform is recorded in the task's provenance (`scene_input`).
+//!
+//! Response-format ladder: the first request asks for the dialect's schema-constrained form
+//! (`json_schema`); if the server refuses it with HTTP 400 or 422 the same request is sent again
+//! with plain JSON mode (`json_object`: OpenAI's `{"type": "json_object"}`, Ollama's
+//! `format: "json"`), then with no response format at all (`none`; the schema is in the prompt
+//! either way). Every reply is validated whichever rung produced it, and invalid ones are re-asked
+//! with the error. The rung used and the refusals are recorded in the provenance
+//! (`structured_output`). A 400 that says the prompt exceeds the model's context length does not
+//! descend the ladder: it fails at once with advice to lower `max_pixels`.
+//!
 //! The scene goes as a `data:image/…;base64,` URL (OpenAI, llama.cpp) or raw base64 (Ollama); the
 //! system prompt carries the paper's three steps (scene grounding, reference resolution, motion
 //! decomposition into direction, speed and clearance) and the viewpoint (an elevated third-person
@@ -21,8 +37,9 @@
 //!
 //! Failures and retries: HTTP 408/429/5xx, timeouts, refused connections and replies that fail
 //! validation are retried up to `retries` times with exponential backoff (a failed reply is shown
-//! back to the model with the validation error, so the retry is not the same request); other 4xx
-//! statuses (400, 401, 404, 422: the server rejected the request itself) fail at once. The API key
+//! back to the model with the validation error, so the retry is not the same request); 400 and 422
+//! step down the response-format ladder (without using up a retry) and fail once it is exhausted;
+//! other 4xx statuses (401, 404: the server rejected the request itself) fail at once. The API key
 //! is read from the environment variable named by `api_key_env`, sent only as a bearer token, and
 //! never printed: [`ApiKey`]'s `Debug` shows `***`.
 //!
@@ -41,9 +58,9 @@ use serde_json::{json, Value};
 
 pub use crate::backend::ApiKey;
 use crate::backend::http::{self, Client, Failure};
-use crate::backend::image::read_header;
+use crate::backend::scene::{self, SceneInput};
 use super::schema::{parse_reply, reply_schema, ReplyLimits};
-use super::{Provenance, RefineError, RefineRequest, RefinedTask, Refiner};
+use super::{Provenance, RefineError, RefineRequest, RefinedTask, Refiner, RefusedFormat, SceneObject, StructuredOutput};
 use crate::backend::excerpt;
 
 /// Which request shape the server speaks.
@@ -111,6 +128,60 @@ pub struct OpenAiConfig {
     pub seed: Option<u64>,
     /// How far outside the image (fraction of its size) a reported pixel may lie.
     pub pixel_tolerance: f64,
+    /// Largest image sent, pixels (`None`: the photo's own size, however large). Larger photos are
+    /// shrunk (aspect kept) and the model's coordinates mapped back.
+    pub max_pixels: Option<u64>,
+    /// The first rung of the response-format ladder (`json_schema`, `json_object` or `none`).
+    pub response_format: ResponseFormat,
+}
+
+/// Default `max_pixels`: 4096 Qwen2.5-VL visual tokens of 28×28 px (3,211,264 px, e.g. 2069×1552).
+/// Fits vLLM's `--max-model-len 16384` with the prompt (~2k tokens) and `max_tokens` beside it,
+/// and stays under Ollama's Qwen2.5-VL limit of 28·28·4·1280 = 4,014,080 px, above which it
+/// shrinks the image itself.
+pub const DEFAULT_MAX_PIXELS: u64 = 4096 * 28 * 28;
+
+/// A rung of the response-format ladder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResponseFormat {
+    /// The dialect's schema-constrained form (OpenAI `json_schema` with `strict`, llama.cpp
+    /// `json_object` + `schema`, Ollama `format: <schema>`).
+    JsonSchema,
+    /// Plain JSON mode (OpenAI/llama.cpp `{"type": "json_object"}`, Ollama `format: "json"`).
+    JsonObject,
+    /// No response format; the schema is only in the prompt.
+    None,
+}
+
+impl ResponseFormat {
+    /// The name used in options and records.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::JsonSchema => "json_schema",
+            Self::JsonObject => "json_object",
+            Self::None => "none",
+        }
+    }
+
+    /// Parse `json_schema`, `json_object` or `none`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "json_schema" => Some(Self::JsonSchema),
+            "json_object" => Some(Self::JsonObject),
+            "none" => Some(Self::None),
+            _ => None,
+        }
+    }
+
+    /// The next rung down, if any.
+    pub fn next(self) -> Option<Self> {
+        match self {
+            Self::JsonSchema => Some(Self::JsonObject),
+            Self::JsonObject => Some(Self::None),
+            Self::None => None,
+        }
+    }
 }
 
 impl Default for OpenAiConfig {
@@ -129,6 +200,8 @@ impl Default for OpenAiConfig {
             temperature: 0.0,
             seed: Some(0),
             pixel_tolerance: 0.02,
+            max_pixels: Some(DEFAULT_MAX_PIXELS),
+            response_format: ResponseFormat::JsonSchema,
         }
     }
 }
@@ -167,10 +240,17 @@ impl OpenAiConfig {
             "temperature" => self.temperature = parse_f64(key, value)?,
             "seed" => self.seed = if value == "none" { None } else { Some(parse_u64(key, value)?) },
             "pixel_tolerance" => self.pixel_tolerance = parse_f64(key, value)?,
+            "max_pixels" => self.max_pixels = if value == "none" { None } else { Some(parse_u64(key, value)?) },
+            "response_format" => {
+                self.response_format = ResponseFormat::parse(value).ok_or_else(|| RefineError::Config {
+                    field: "response_format".into(),
+                    reason: format!("must be json_schema, json_object or none, got \"{value}\""),
+                })?
+            }
             other => {
                 return Err(RefineError::Config {
                     field: other.into(),
-                    reason: "is not a setting of the openai refiner (base_url, model, dialect, api_key_env, connect_timeout_s, request_timeout_s, retries, backoff_s, max_backoff_s, max_tokens, temperature, seed, pixel_tolerance)".into(),
+                    reason: "is not a setting of the openai refiner (base_url, model, dialect, api_key_env, connect_timeout_s, request_timeout_s, retries, backoff_s, max_backoff_s, max_tokens, temperature, seed, pixel_tolerance, max_pixels, response_format)".into(),
                 })
             }
         }
@@ -224,6 +304,11 @@ impl OpenAiConfig {
         }
         if !(self.pixel_tolerance.is_finite() && (0.0..=0.5).contains(&self.pixel_tolerance)) {
             return bad("pixel_tolerance", format!("must be in [0, 0.5], got {}", self.pixel_tolerance));
+        }
+        if let Some(m) = self.max_pixels
+            && m < scene::MIN_MAX_PIXELS
+        {
+            return bad("max_pixels", format!("must be at least {} (a 64x64 image) or none, got {m}", scene::MIN_MAX_PIXELS));
         }
         Ok(())
     }
@@ -290,7 +375,33 @@ enum Attempt {
     Done(Box<RefinedTask>),
     /// Retry after backoff; the failure is remembered for the final error.
     Retry(LastFailure),
+    /// HTTP 400/422: the server refused the request; step down the response-format ladder.
+    Refused { status: u16, body: String },
     Fatal(RefineError),
+}
+
+/// Whether a 400 says the prompt (image included) does not fit the model's context: vLLM's
+/// "This model's maximum context length is N tokens" and "… is longer than the maximum model
+/// length of N", llama.cpp's "exceeds the available context size".
+fn is_context_overflow(body: &str) -> bool {
+    let b = body.to_ascii_lowercase();
+    ["maximum context length", "maximum model length", "max_model_len", "context size", "context length"].iter().any(|w| b.contains(w))
+}
+
+/// Map every pixel coordinate of a task from the sent image back to the photo.
+fn map_to_photo(task: &mut RefinedTask, input: &SceneInput) {
+    if input.same_size() {
+        return;
+    }
+    let map = |o: &mut SceneObject| {
+        o.image_px = o.image_px.map(|p| input.photo_from_sent(p));
+        o.bbox_px = o.bbox_px.map(|b| input.photo_box_from_sent(b));
+    };
+    if let Some(t) = task.target.as_mut() {
+        map(t);
+    }
+    task.avoid.iter_mut().for_each(map);
+    task.grounding.iter_mut().for_each(|g| map(&mut g.object));
 }
 
 #[derive(Debug, Clone)]
@@ -299,6 +410,8 @@ enum LastFailure {
     Unreachable(String),
     Http { status: u16, body: String },
     Invalid { reason: String, excerpt: String },
+    /// The last request was refused (400/422) and the ladder moved down; nothing else failed.
+    Refused,
 }
 
 impl OpenAiRefiner {
@@ -357,8 +470,8 @@ impl OpenAiRefiner {
         )
     }
 
-    /// The JSON request body for `messages` in this refiner's dialect.
-    fn body(&self, messages: &[Message], mime: &str, image_b64: &str) -> Value {
+    /// The JSON request body for `messages` in this refiner's dialect, asking for `format`.
+    fn body(&self, messages: &[Message], mime: &str, image_b64: &str, format: ResponseFormat) -> Value {
         let c = &self.config;
         match c.dialect {
             Dialect::OpenAi | Dialect::LlamaCpp => {
@@ -375,10 +488,13 @@ impl OpenAiRefiner {
                         }
                     })
                     .collect();
-                let response_format = if c.dialect == Dialect::OpenAi {
-                    json!({"type": "json_schema", "json_schema": {"name": "refined_task", "schema": reply_schema(), "strict": true}})
-                } else {
-                    json!({"type": "json_object", "schema": reply_schema()})
+                let response_format = match (format, c.dialect) {
+                    (ResponseFormat::JsonSchema, Dialect::OpenAi) => {
+                        Some(json!({"type": "json_schema", "json_schema": {"name": "refined_task", "schema": reply_schema(), "strict": true}}))
+                    }
+                    (ResponseFormat::JsonSchema, _) => Some(json!({"type": "json_object", "schema": reply_schema()})),
+                    (ResponseFormat::JsonObject, _) => Some(json!({"type": "json_object"})),
+                    (ResponseFormat::None, _) => None,
                 };
                 let mut body = json!({
                     "model": c.model,
@@ -386,8 +502,10 @@ impl OpenAiRefiner {
                     "temperature": c.temperature,
                     "max_tokens": c.max_tokens,
                     "stream": false,
-                    "response_format": response_format,
                 });
+                if let Some(rf) = response_format {
+                    body["response_format"] = rf;
+                }
                 if let Some(seed) = c.seed {
                     body["seed"] = json!(seed);
                 }
@@ -408,7 +526,13 @@ impl OpenAiRefiner {
                 if let Some(seed) = c.seed {
                     options["seed"] = json!(seed);
                 }
-                json!({"model": c.model, "messages": msgs, "format": reply_schema(), "stream": false, "options": options})
+                let mut body = json!({"model": c.model, "messages": msgs, "stream": false, "options": options});
+                match format {
+                    ResponseFormat::JsonSchema => body["format"] = reply_schema(),
+                    ResponseFormat::JsonObject => body["format"] = json!("json"),
+                    ResponseFormat::None => {}
+                }
+                body
             }
         }
     }
@@ -459,6 +583,7 @@ impl OpenAiRefiner {
         match resp.status {
             200..=299 => {}
             408 | 429 | 500..=599 => return Attempt::Retry(LastFailure::Http { status: resp.status, body: text }),
+            400 | 422 => return Attempt::Refused { status: resp.status, body: text },
             status => {
                 return Attempt::Fatal(RefineError::Http { url, status, body_excerpt: excerpt(&text, 400), attempts: 0 });
             }
@@ -470,7 +595,7 @@ impl OpenAiRefiner {
         match parse_reply(&content, limits) {
             Ok(reply) => Attempt::Done(Box::new(reply.into_task(
                 req.command,
-                Provenance { backend: self.name().to_string(), model: self.config.model.clone() },
+                Provenance { backend: self.name().to_string(), model: self.config.model.clone(), ..Provenance::default() },
             ))),
             Err(v) => {
                 // Show the model its reply and what was wrong with it, so the retry can differ.
@@ -492,25 +617,32 @@ impl Refiner for OpenAiRefiner {
     }
 
     fn refine(&self, req: &RefineRequest<'_>) -> Result<RefinedTask, RefineError> {
-        let header = read_header(req.scene_bytes).map_err(|e| RefineError::Scene { path: req.scene_path.to_path_buf(), reason: e.to_string() })?;
+        let scene = scene::normalise(req.scene_bytes, self.config.max_pixels)
+            .map_err(|e| RefineError::Scene { path: req.scene_path.to_path_buf(), reason: e.to_string() })?;
+        let header = scene.header;
         if req.command.trim().is_empty() {
             return Err(RefineError::Config { field: "command".into(), reason: "must not be empty".into() });
         }
+        // The model sees (and answers in) the sent image's pixels.
         let limits = ReplyLimits {
             image_width: header.width,
             image_height: header.height,
             pixel_tolerance: self.config.pixel_tolerance,
             max_speed_m_s: req.robot.limits.max_linear_m_s,
         };
-        let image_b64 = base64::engine::general_purpose::STANDARD.encode(req.scene_bytes);
+        let image_b64 = base64::engine::general_purpose::STANDARD.encode(&scene.bytes);
         let mut messages = vec![
             Message { role: "system", text: SYSTEM_PROMPT.to_string(), with_image: false },
             Message { role: "user", text: Self::user_text(req, header.width, header.height), with_image: true },
         ];
+        let mut format = self.config.response_format;
+        let mut record = StructuredOutput { used: format.as_str().into(), refused: vec![], invalid_replies: 0 };
         let attempts = self.config.retries.saturating_add(1);
         let mut last = LastFailure::Timeout;
-        for attempt in 1..=attempts {
-            if attempt > 1 {
+        let mut attempt = 1;
+        let mut requests = 0u32;
+        while attempt <= attempts {
+            if attempt > 1 && requests > 0 && !matches!(last, LastFailure::Refused) {
                 let wait = http::backoff(
                     Duration::from_secs_f64(self.config.backoff_s),
                     Duration::from_secs_f64(self.config.max_backoff_s),
@@ -520,22 +652,68 @@ impl Refiner for OpenAiRefiner {
                     return Err(RefineError::Cancelled);
                 }
             }
-            let body = self.body(&messages, header.mime, &image_b64);
+            requests += 1;
+            let body = self.body(&messages, header.mime, &image_b64, format);
             match self.attempt(&body, &limits, &mut messages, req) {
                 Attempt::Done(mut task) => {
-                    super::ground::fill_ground(&mut task, req.camera, header.width, header.height);
+                    map_to_photo(&mut task, &scene.input);
+                    record.used = format.as_str().into();
+                    task.provenance.scene_input = Some(scene.input.clone());
+                    task.provenance.structured_output = Some(record);
+                    super::ground::fill_ground(&mut task, req.camera, scene.input.photo_width, scene.input.photo_height);
                     return Ok(*task);
+                }
+                Attempt::Refused { status, body } => {
+                    let url = self.url();
+                    if status == 400 && is_context_overflow(&body) {
+                        return Err(RefineError::Http {
+                            url,
+                            status,
+                            body_excerpt: format!(
+                                "{} (the {}x{} image and prompt exceed the model's context: lower the refiner's max_pixels, now {}, or raise the server's context length, e.g. vLLM --max-model-len)",
+                                excerpt(&body, 300),
+                                header.width,
+                                header.height,
+                                self.config.max_pixels.map_or("none".to_string(), |m| m.to_string()),
+                            ),
+                            attempts: attempt,
+                        });
+                    }
+                    let Some(lower) = format.next() else {
+                        let tried: Vec<String> = record.refused.iter().map(|r| format!("{} (HTTP {})", r.format, r.status)).collect();
+                        return Err(RefineError::Http {
+                            url,
+                            status,
+                            body_excerpt: format!(
+                                "{} (refused with every response format: {}none)",
+                                excerpt(&body, 400),
+                                tried.iter().map(|t| format!("{t}, ")).collect::<String>(),
+                            ),
+                            attempts: attempt,
+                        });
+                    };
+                    record.refused.push(RefusedFormat { format: format.as_str().into(), status, message: excerpt(&body, 200) });
+                    format = lower;
+                    last = LastFailure::Refused;
+                    // A refusal does not use up an attempt: the next rung is a new request shape.
+                    continue;
                 }
                 Attempt::Fatal(RefineError::Http { url, status, body_excerpt, .. }) => {
                     return Err(RefineError::Http { url, status, body_excerpt, attempts: attempt })
                 }
                 Attempt::Fatal(e) => return Err(e),
-                Attempt::Retry(f) => last = f,
+                Attempt::Retry(f) => {
+                    if matches!(f, LastFailure::Invalid { .. }) {
+                        record.invalid_replies += 1;
+                    }
+                    last = f;
+                }
             }
+            attempt += 1;
         }
         let url = self.url();
         Err(match last {
-            LastFailure::Timeout => RefineError::Timeout { url, timeout_s: self.config.request_timeout_s, attempts },
+            LastFailure::Timeout | LastFailure::Refused => RefineError::Timeout { url, timeout_s: self.config.request_timeout_s, attempts },
             LastFailure::Unreachable(detail) => RefineError::Unreachable { url, detail },
             LastFailure::Http { status, body } => RefineError::Http { url, status, body_excerpt: excerpt(&body, 400), attempts },
             LastFailure::Invalid { reason, excerpt } => RefineError::InvalidReply { attempts, reason, excerpt },

@@ -188,6 +188,21 @@ pub fn png_bytes(w: u32, h: u32) -> Vec<u8> {
     v
 }
 
+/// A real (decodable) 8-bit RGB PNG of `w`×`h`: a grey floor with a blue square at
+/// (`0.7·w`, `0.44·h`), for servers and stand-ins that decode what they get.
+pub fn real_png(w: u32, h: u32) -> Vec<u8> {
+    let mut img = image::RgbImage::from_pixel(w, h, image::Rgb([128, 128, 128]));
+    let (cx, cy, r) = (w * 7 / 10, h * 44 / 100, (w / 32).max(1));
+    for y in cy.saturating_sub(r)..(cy + r).min(h) {
+        for x in cx.saturating_sub(r)..(cx + r).min(w) {
+            img.put_pixel(x, y, image::Rgb([20, 40, 230]));
+        }
+    }
+    let mut v = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut v), image::ImageFormat::Png).unwrap();
+    v
+}
+
 /// Whether `ffmpeg` runs here. When it does not: `Ok(false)` and a SKIPPED line, unless env `CI` is
 /// set, where a missing ffmpeg is a failure (CI installs it from .ci/apt-packages.txt).
 pub fn ffmpeg_or_skip(test: &str) -> bool {
@@ -241,7 +256,7 @@ pub fn task(prompt: &str) -> host_planner::refine::RefinedTask {
         turn: TurnDirection::Straight,
         turn_deg: None,
         grounding: vec![],
-        provenance: Provenance { backend: "test".into(), model: "none".into() },
+        provenance: Provenance { backend: "test".into(), model: "none".into(), ..Provenance::default() },
     }
 }
 
