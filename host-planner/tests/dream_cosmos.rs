@@ -282,3 +282,67 @@ fn a_prepared_video_can_be_served_through_the_stand_in() {
     assert_eq!(std::fs::read(&dream.video).unwrap(), std::fs::read(&prepared).unwrap());
     assert_eq!(dream.frame_count, 20);
 }
+
+#[test]
+fn non_rgb_scenes_reach_cosmos_as_8_bit_rgb() {
+    if !standin_tools_or_skip("non_rgb_scenes_reach_cosmos_as_8_bit_rgb") {
+        return;
+    }
+    // The stand-in fails like the real script would on 4 or 1 channels (it does not convert).
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/scenes");
+    let rgba = {
+        let img = image::RgbaImage::from_pixel(64, 48, image::Rgba([200, 30, 30, 128]));
+        let mut v = Vec::new();
+        img.write_to(&mut std::io::Cursor::new(&mut v), image::ImageFormat::Png).unwrap();
+        v
+    };
+    let cases: [(&str, Vec<u8>); 3] =
+        [("scene.png", rgba), ("palette.png", std::fs::read(fixtures.join("palette.png")).unwrap()), ("cmyk.jpg", std::fs::read(fixtures.join("cmyk.jpg")).unwrap())];
+    for (i, (name, bytes)) in cases.into_iter().enumerate() {
+        let mut case = Case::new(&format!("cosmos-rgb-{i}"));
+        case.scene = case.dir.join(name);
+        std::fs::write(&case.scene, &bytes).unwrap();
+        let dream = case.run(&CosmosCommandDreamer::new(config("ok")).unwrap(), 0, "out").unwrap_or_else(|e| panic!("{name}: {e}"));
+        let input = std::fs::read(case.dir.join("out/cosmos/input.png")).unwrap();
+        assert_eq!((input[24], input[25]), (8, 2), "{name}: the input Cosmos gets is an 8-bit RGB PNG");
+        // The photo keeps its size, so the recorded transform is the one from the photo.
+        assert_eq!(dream.transform, cosmos_input_transform(64, 48, 320, 176).unwrap());
+    }
+}
+
+#[test]
+fn a_checkout_of_another_cosmos_version_is_refused_before_anything_runs() {
+    let case = Case::new("cosmos-version");
+    let checkout = case.dir.join("cosmos-predict2.5");
+    std::fs::create_dir_all(checkout.join("examples")).unwrap();
+    std::fs::copy(standin().join("examples/inference.py"), checkout.join("examples/inference.py")).unwrap();
+    let mut c = config("ok");
+    c.checkout = checkout.clone();
+    let expect_refusal = |c: &CosmosCommandConfig, found: &str| match case.run(&CosmosCommandDreamer::new(c.clone()).unwrap(), 0, "out") {
+        Err(e @ DreamError::CheckoutVersion { .. }) => {
+            let text = e.to_string();
+            assert!(text.contains(found) && text.contains("1.3.1 or later") && text.contains("version_check=false"), "{text}");
+        }
+        other => panic!("expected CheckoutVersion ({found}), got {other:?}"),
+    };
+    // No version file at all.
+    expect_refusal(&c, "unknown");
+    // The first release: a static version in pyproject.toml, positional arguments.
+    std::fs::write(checkout.join("pyproject.toml"), "[project]\nname = \"cosmos-predict2\"\nversion = \"1.0.9\"\n").unwrap();
+    expect_refusal(&c, "1.0.9");
+    // A later release below the supported one.
+    std::fs::create_dir_all(checkout.join("cosmos_predict2")).unwrap();
+    std::fs::write(checkout.join("cosmos_predict2/__about__.py"), "__version__ = \"1.2.0\"\n").unwrap();
+    expect_refusal(&c, "1.2.0");
+    assert!(!case.dir.join("out/cosmos/spec.json").exists(), "nothing was written or run");
+    // Supported: runs.
+    std::fs::write(checkout.join("cosmos_predict2/__about__.py"), "__version__ = \"1.3.1\"\n").unwrap();
+    assert_eq!(host_planner::dream::cosmos::checkout_version(&checkout), Ok((1, 3, 1)));
+    if standin_tools_or_skip("a_checkout_of_another_cosmos_version_is_refused_before_anything_runs") {
+        case.run(&CosmosCommandDreamer::new(c.clone()).unwrap(), 0, "out").unwrap();
+        // And the check can be switched off for a checkout one knows.
+        std::fs::write(checkout.join("cosmos_predict2/__about__.py"), "__version__ = \"1.0.0\"\n").unwrap();
+        c.set("version_check", "false").unwrap();
+        case.run(&CosmosCommandDreamer::new(c).unwrap(), 0, "out2").unwrap();
+    }
+}

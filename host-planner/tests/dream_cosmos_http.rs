@@ -127,9 +127,65 @@ fn video_params_are_sent_when_asked() {
     let server = Server::start(2, nim(200, Reply::Status(200, json!({"b64_video": video}).to_string())));
     let mut c = config(&server.base);
     c.send_video_params = true;
+    c.set("frames", "93").unwrap();
+    c.set("fps", "16").unwrap();
     case.run(&CosmosHttpDreamer::new(c).unwrap()).unwrap();
     let body = server.seen()[1].json();
     assert_eq!(body["video_params"], json!({"height": 176, "width": 320, "frames_count": 93, "frames_per_sec": 16}));
+}
+
+#[test]
+fn the_servers_own_frame_count_and_rate_are_accepted_and_recorded() {
+    if !ffmpeg_or_skip("the_servers_own_frame_count_and_rate_are_accepted_and_recorded") {
+        return;
+    }
+    // A Predict1 NIM answers 121 frames at 24 fps by default; the dream is what the file says.
+    let case = Case::new("nim-own-rate");
+    let mp4 = case.dir.join("nim121.mp4");
+    backend_common::make_mp4(&mp4, 320, 176, 121, 24);
+    let video = base64::engine::general_purpose::STANDARD.encode(std::fs::read(&mp4).unwrap());
+    let server = Server::start(2, nim(200, Reply::Status(200, json!({"b64_video": video}).to_string())));
+    let mut c = config(&server.base);
+    c.send_video_params = true;
+    let dream = case.run(&CosmosHttpDreamer::new(c).unwrap()).unwrap();
+    assert_eq!(server.seen()[1].json()["video_params"], json!({"height": 176, "width": 320}), "frames and rate left to the server");
+    assert_eq!(dream.frame_count, 121);
+    assert!((dream.fps - 24.0).abs() < 1e-6, "{}", dream.fps);
+}
+
+#[test]
+fn prompt_upsampling_is_off_unless_asked_and_seeds_beyond_u32_are_refused() {
+    if !ffmpeg_or_skip("prompt_upsampling_is_off_unless_asked_and_seeds_beyond_u32_are_refused") {
+        return;
+    }
+    let case = Case::new("nim-upsampling");
+    let (_, video) = video_b64(&case.dir);
+    let server = Server::start(4, nim(200, Reply::Status(200, json!({"b64_video": video}).to_string())));
+    case.run(&CosmosHttpDreamer::new(config(&server.base)).unwrap()).unwrap();
+    assert_eq!(server.seen()[1].json()["prompt_upsampling"], false);
+    let mut c = config(&server.base);
+    c.set("prompt_upsampling", "true").unwrap();
+    case.run(&CosmosHttpDreamer::new(c).unwrap()).unwrap();
+    assert_eq!(server.seen()[3].json()["prompt_upsampling"], true);
+
+    let before = server.seen().len();
+    let d = CosmosHttpDreamer::new(config(&server.base)).unwrap();
+    let err = d
+        .dream(&DreamRequest {
+            scene_path: &case.scene,
+            task: &case.task,
+            camera: &case.camera,
+            robot: &case.robot,
+            seed: u64::from(u32::MAX) + 1,
+            out_dir: &case.dir.join("out2"),
+            cancel: &case.cancel,
+        })
+        .unwrap_err();
+    match &err {
+        DreamError::Config { field, reason } => assert!(field == "seed" && reason.contains("4294967295"), "{err}"),
+        other => panic!("expected a seed config error, got {other:?}"),
+    }
+    assert_eq!(server.seen().len(), before, "no request with an out-of-range seed");
 }
 
 #[test]

@@ -74,8 +74,8 @@ pub struct BackendArgs {
     /// Refiner setting `key=value` (repeatable), e.g. base_url=http://gpu:8000/v1.
     #[arg(long = "refiner-opt", value_name = "KEY=VALUE")]
     pub refiner_opts: Vec<String>,
-    /// Dreamer backend: builtin (offline), cosmos (a local Cosmos-Predict 2.5 checkout) or
-    /// cosmos-http (a NIM-style server).
+    /// Dreamer backend: builtin (offline), cosmos (a local cosmos-predict2.5 checkout, 1.3.1 or
+    /// later) or cosmos-http (NVIDIA's Cosmos NIM API, POST /v1/infer).
     #[arg(long, default_value = "builtin")]
     pub dreamer: String,
     /// Dreamer setting `key=value` (repeatable).

@@ -10,7 +10,7 @@
 //! Backends implement [`Dreamer`]:
 //! * [`cosmos`] — NVIDIA Cosmos-Predict 2.5 image-to-world, run as the official
 //!   `examples/inference.py` in a checkout ([`cosmos::CosmosCommandDreamer`]) or called over HTTP
-//!   on a NIM-style server ([`cosmos::CosmosHttpDreamer`]);
+//!   with NVIDIA's Cosmos NIM API ([`cosmos::CosmosHttpDreamer`]);
 //! * the offline built-in (another module) — a classical planner plus a renderer.
 //!
 //! [`cache::CachedDreamer`] wraps any backend that reports a [`Dreamer::cache_fingerprint`] in a
@@ -155,6 +155,16 @@ pub enum DreamError {
         /// What is missing.
         reason: String,
     },
+    /// The checkout is a cosmos-predict2.5 version this backend was not written for.
+    #[error("the cosmos-predict2.5 checkout at {path} is version {found}; DreamToNav's command and spec need {supported} (update it with `git pull` and its setup steps, or set version_check=false if you know it takes `-i SPEC -o DIR --model NAME`)")]
+    CheckoutVersion {
+        /// The checkout.
+        path: PathBuf,
+        /// The version found (or what was found instead of one).
+        found: String,
+        /// The versions supported.
+        supported: String,
+    },
     /// The program to run was not found.
     #[error("cannot run `{program}`: {reason}")]
     CommandNotFound {
@@ -270,7 +280,7 @@ pub enum BackendError {
 
 /// The dreamer called `name` ([`BACKENDS`]) with its `key=value` options: `builtin` (offline),
 /// `cosmos` (a local Cosmos-Predict 2.5 checkout, [`cosmos::CosmosCommandConfig::with_options`])
-/// or `cosmos-http` (a NIM-style server, [`cosmos::CosmosHttpConfig::with_options`]).
+/// or `cosmos-http` (the Cosmos NIM API, [`cosmos::CosmosHttpConfig::with_options`]).
 pub fn backend_by_name(name: &str, options: &[String]) -> Result<Box<dyn Dreamer>, BackendError> {
     use builtin::{BuiltinDreamer, BuiltinDreamerConfig};
     use cosmos::{CosmosCommandConfig, CosmosCommandDreamer, CosmosHttpConfig, CosmosHttpDreamer};
@@ -349,6 +359,13 @@ pub fn cosmos_input_transform(width: u32, height: u32, target_width: u32, target
         width_px: target_width,
         height_px: target_height,
     })
+}
+
+/// Read a scene and normalise it to 8-bit RGB for a video model (no pixel budget: the models
+/// resize the input themselves, so the photo keeps its size and the recorded transform holds).
+pub(crate) fn read_scene_rgb(path: &Path) -> Result<crate::backend::scene::NormalisedScene, DreamError> {
+    let bytes = std::fs::read(path).map_err(|e| DreamError::Scene { path: path.to_path_buf(), reason: e.to_string() })?;
+    crate::backend::scene::normalise(&bytes, None).map_err(|e| DreamError::Scene { path: path.to_path_buf(), reason: e.to_string() })
 }
 
 /// Read an image file's bytes and header, as a [`DreamError::Scene`] on failure.

@@ -4,11 +4,19 @@
 //! ```text
 //! out_dir/
 //!   dream.mp4                  the collected video (moved from cosmos/outputs/dream.mp4)
-//!   cosmos/input.png           the scene, copied with a lower-case extension Cosmos accepts
+//!   cosmos/input.png           the scene as 8-bit RGB (the photo's own bytes when it already is,
+//!                              with a lower-case extension Cosmos accepts; else a converted PNG)
 //!   cosmos/spec.json           the inference spec
 //!   cosmos/outputs/            the script's OUTDIR (config.yaml, dream.json)
 //!   cosmos/cosmos.log          everything the command printed (stdout and stderr)
 //! ```
+//!
+//! Supported upstream: cosmos-predict2.5 [`MIN_VERSION`] or later (the version is read from the
+//! checkout's `cosmos_predict2/__about__.py`, or `pyproject.toml` for releases without it; see
+//! [`checkout_version`]). The first release (pyproject 1.0.9) takes the spec file positionally and
+//! a `samples` spec without `name`/`num_steps`; it is refused before anything runs.
+//! Several GPUs run `PYTHON -m torch.distributed.run --nproc_per_node=N` with the configured
+//! interpreter (the same as `torchrun`, without needing the venv's `bin/` on `PATH`).
 //!
 //! The child runs in its own process group in the checkout; on cancellation or timeout the whole
 //! group (torchrun and its workers included) gets SIGTERM, then SIGKILL after a grace period.
@@ -26,7 +34,34 @@ use serde_json::json;
 
 use super::CosmosSettings;
 use crate::cancel::CancelToken;
-use crate::dream::{cosmos_input_transform, probe_video, read_scene, Dream, DreamError, DreamRequest, Dreamer};
+use crate::dream::{cosmos_input_transform, probe_video, read_scene_rgb, Dream, DreamError, DreamRequest, Dreamer};
+
+/// The oldest cosmos-predict2.5 release this backend is written for: its `examples/inference.py`
+/// takes `-i SPEC -o OUTDIR --model NAME` and its `InferenceArguments` have `name`, `num_steps`,
+/// `guidance` 0–7 and `resolution "H,W"` (read at upstream commit e52f2760, `__version__ = "1.3.1"`).
+pub const MIN_VERSION: (u32, u32, u32) = (1, 3, 1);
+
+/// The cosmos-predict2.5 version of a checkout: `__version__` in `cosmos_predict2/__about__.py`
+/// (1.3.1 and later; the package's `pyproject.toml` reads its version from there), else a static
+/// `version = "…"` in `pyproject.toml` (the first release, 1.0.9). `Err` says what was found.
+pub fn checkout_version(checkout: &Path) -> Result<(u32, u32, u32), String> {
+    let parse = |v: &str| -> Option<(u32, u32, u32)> {
+        let mut it = v.trim().split('.').map(|p| p.chars().take_while(char::is_ascii_digit).collect::<String>().parse::<u32>().ok());
+        Some((it.next()??, it.next().flatten().unwrap_or(0), it.next().flatten().unwrap_or(0)))
+    };
+    let quoted = |line: &str| line.split_once('=').map(|(_, v)| v.trim().trim_matches(|c| c == '"' || c == '\'').to_string());
+    if let Ok(text) = std::fs::read_to_string(checkout.join("cosmos_predict2/__about__.py")) {
+        let v = text.lines().find(|l| l.trim_start().starts_with("__version__")).and_then(quoted);
+        return v.as_deref().and_then(parse).ok_or_else(|| format!("unreadable (cosmos_predict2/__about__.py has no __version__ = \"X.Y.Z\": {v:?})"));
+    }
+    match std::fs::read_to_string(checkout.join("pyproject.toml")) {
+        Ok(text) => {
+            let v = text.lines().find(|l| l.trim_start().starts_with("version") && l.contains('=')).and_then(quoted);
+            v.as_deref().and_then(parse).ok_or_else(|| "unknown (no cosmos_predict2/__about__.py, and pyproject.toml states no version)".to_string())
+        }
+        Err(_) => Err("unknown (neither cosmos_predict2/__about__.py nor pyproject.toml is there)".to_string()),
+    }
+}
 
 /// How much of the child's log goes to stderr (all of it always goes to `cosmos.log`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -50,8 +85,12 @@ pub struct CosmosCommandConfig {
     pub python: String,
     /// The inference script, relative to the checkout.
     pub script: PathBuf,
-    /// GPUs: more than 1 runs `torchrun --nproc_per_node=N` (context parallelism).
+    /// GPUs: more than 1 runs `PYTHON -m torch.distributed.run --nproc_per_node=N` (context
+    /// parallelism), with the configured interpreter.
     pub gpus: u32,
+    /// Check the checkout's cosmos-predict2.5 version against [`MIN_VERSION`] before running
+    /// (not done for a custom `command`).
+    pub version_check: bool,
     /// A full command instead of the default, with `{spec}`, `{out_dir}`, `{model}` and
     /// `{checkout}` replaced; the first element is the program.
     pub command: Option<Vec<String>>,
@@ -77,6 +116,7 @@ impl Default for CosmosCommandConfig {
             python: "python".into(),
             script: PathBuf::from("examples/inference.py"),
             gpus: 1,
+            version_check: true,
             command: None,
             extra_args: vec![],
             env: BTreeMap::new(),
@@ -103,6 +143,13 @@ impl CosmosCommandConfig {
             "gpus" => {
                 self.gpus = value.parse().map_err(|_| DreamError::Config { field: "gpus".into(), reason: format!("must be a whole number ≥ 1, got \"{value}\"") })?
             }
+            "version_check" => {
+                self.version_check = match value {
+                    "true" | "yes" | "1" => true,
+                    "false" | "no" | "0" => false,
+                    other => return Err(DreamError::Config { field: "version_check".into(), reason: format!("must be true or false, got \"{other}\"") }),
+                }
+            }
             "command" => self.command = (!value.trim().is_empty()).then(|| value.split_whitespace().map(str::to_string).collect()),
             "extra_args" => self.extra_args = value.split_whitespace().map(str::to_string).collect(),
             "env" => {
@@ -123,7 +170,7 @@ impl CosmosCommandConfig {
                 if !self.generation.set(other, value)? {
                     return Err(DreamError::Config {
                         field: other.into(),
-                        reason: "is not a setting of the cosmos dreamer (checkout, python, script, gpus, command, extra_args, env, timeout_s, kill_grace_s, log_echo, model, guidance, num_steps, resolution, negative_prompt)".into(),
+                        reason: "is not a setting of the cosmos dreamer (checkout, python, script, gpus, version_check, command, extra_args, env, timeout_s, kill_grace_s, log_echo, model, guidance, num_steps, resolution, negative_prompt)".into(),
                     });
                 }
             }
@@ -173,11 +220,12 @@ impl CosmosCommandConfig {
                 })
                 .collect();
         }
-        let mut argv = if self.gpus > 1 {
-            vec!["torchrun".to_string(), format!("--nproc_per_node={}", self.gpus)]
-        } else {
-            vec![self.python.clone()]
-        };
+        let mut argv = vec![self.python.clone()];
+        if self.gpus > 1 {
+            // `torchrun` is this module's console script; through the configured interpreter it
+            // runs in the checkout's environment even when that venv is not activated.
+            argv.extend(["-m".to_string(), "torch.distributed.run".to_string(), format!("--nproc_per_node={}", self.gpus)]);
+        }
         argv.push(self.script.display().to_string());
         argv.extend(["-i".to_string(), spec_s, "-o".to_string(), out_s, "--model".to_string(), self.generation.model.clone()]);
         argv.extend(self.extra_args.iter().cloned());
@@ -218,6 +266,14 @@ impl CosmosCommandDreamer {
                 path: c.clone(),
                 reason: format!("it has no {} (is this a cosmos-predict2.5 checkout?)", self.config.script.display()),
             });
+        }
+        if self.config.command.is_none() && self.config.version_check {
+            let supported = format!("{}.{}.{} or later", MIN_VERSION.0, MIN_VERSION.1, MIN_VERSION.2);
+            match checkout_version(c) {
+                Ok(v) if v >= MIN_VERSION => {}
+                Ok(v) => return Err(DreamError::CheckoutVersion { path: c.clone(), found: format!("{}.{}.{}", v.0, v.1, v.2), supported }),
+                Err(found) => return Err(DreamError::CheckoutVersion { path: c.clone(), found, supported }),
+            }
         }
         std::fs::canonicalize(c).map_err(|e| DreamError::io(c, e))
     }
@@ -324,7 +380,8 @@ impl Dreamer for CosmosCommandDreamer {
         let cfg = &self.config;
         let g = &cfg.generation;
         let checkout = self.check_checkout()?;
-        let (bytes, header) = read_scene(req.scene_path)?;
+        let scene = read_scene_rgb(req.scene_path)?;
+        let (bytes, header) = (&scene.bytes, scene.header);
         let transform = cosmos_input_transform(header.width, header.height, g.width, g.height)?;
         if req.cancel.is_cancelled() {
             return Err(DreamError::Cancelled);
@@ -336,7 +393,7 @@ impl Dreamer for CosmosCommandDreamer {
         let outputs = work.join("outputs");
         std::fs::create_dir_all(&outputs).map_err(|e| DreamError::io(&outputs, e))?;
         let input = work.join(format!("input.{}", header.extension));
-        std::fs::write(&input, &bytes).map_err(|e| DreamError::io(&input, e))?;
+        std::fs::write(&input, bytes).map_err(|e| DreamError::io(&input, e))?;
         let expected = outputs.join(format!("{SAMPLE_NAME}.mp4"));
         if expected.exists() {
             std::fs::remove_file(&expected).map_err(|e| DreamError::io(&expected, e))?;
@@ -485,7 +542,9 @@ mod tests {
         c.set("gpus", "8").unwrap();
         c.set("extra_args", "--disable-guardrails").unwrap();
         let argv = c.argv(Path::new("s"), Path::new("o"));
-        assert_eq!(&argv[..3], ["torchrun", "--nproc_per_node=8", "examples/inference.py"]);
+        assert_eq!(&argv[..5], ["python", "-m", "torch.distributed.run", "--nproc_per_node=8", "examples/inference.py"]);
+        c.set("python", "/opt/cosmos/.venv/bin/python").unwrap();
+        assert_eq!(c.argv(Path::new("s"), Path::new("o"))[0], "/opt/cosmos/.venv/bin/python", "multi-GPU runs use the configured Python");
         assert_eq!(argv.last().map(String::as_str), Some("--disable-guardrails"));
         c.set("command", "bash run.sh {spec} {out_dir} {model}").unwrap();
         assert_eq!(c.argv(Path::new("s"), Path::new("o")), ["bash", "run.sh", "s", "o", "2B/post-trained"]);

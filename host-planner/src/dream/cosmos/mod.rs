@@ -2,10 +2,16 @@
 //!
 //! Two ways to reach it:
 //! * [`CosmosCommandDreamer`] runs the official `examples/inference.py` of a
-//!   `cosmos-predict2.5` checkout (or `torchrun` over several GPUs) on an inference spec it
-//!   writes, streams the log with progress, and collects `OUTDIR/NAME.mp4`;
-//! * [`CosmosHttpDreamer`] calls a served model NIM-style: `GET /v1/health/ready`, then
-//!   `POST /v1/infer` with the prompt and the image as base64, answered with `b64_video`.
+//!   `cosmos-predict2.5` checkout ([`MIN_VERSION`] or later, checked from the checkout; several
+//!   GPUs through `PYTHON -m torch.distributed.run`) on an inference spec it writes, streams the
+//!   log with progress, and collects `OUTDIR/NAME.mp4`;
+//! * [`CosmosHttpDreamer`] speaks NVIDIA's Cosmos NIM API: `GET /v1/health/ready`, then
+//!   `POST /v1/infer` with the prompt and the image as base64, answered with `b64_video`. The NIMs
+//!   serve Cosmos-Predict1 (and Transfer2.5, Cosmos3), not Predict 2.5; a Predict 2.5 model is
+//!   reachable this way only behind a server of your own that speaks the same API.
+//!
+//! Both send the scene normalised to 8-bit RGB ([`crate::backend::scene`]) at the photo's size:
+//! cosmos-predict2.5 opens its input without converting it to RGB.
 //!
 //! Both record the transform Cosmos applies to the input image ([`super::cosmos_input_transform`]:
 //! resize so the image covers the target resolution, then centre-crop; native output 1280×704,
@@ -24,8 +30,8 @@
 mod command;
 mod server;
 
-pub use command::{CosmosCommandConfig, CosmosCommandDreamer, LogEcho};
-pub use server::{CosmosHttpConfig, CosmosHttpDreamer, ImageEncoding};
+pub use command::{checkout_version, CosmosCommandConfig, CosmosCommandDreamer, LogEcho, MIN_VERSION};
+pub use server::{CosmosHttpConfig, CosmosHttpDreamer, ImageEncoding, MAX_NIM_SEED};
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};

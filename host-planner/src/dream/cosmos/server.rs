@@ -1,10 +1,23 @@
-//! The Cosmos HTTP backend: a served model behind NVIDIA NIM's Cosmos API shape.
+//! The Cosmos HTTP backend: NVIDIA's Cosmos NIM API (`/v1/infer`).
+//!
+//! Which servers speak it: the NVIDIA NIM for Cosmos WFM containers. Their documentation lists
+//! Cosmos-Predict1 (e.g. `nvidia/cosmos-predict1-7b-video2world`, 121 frames at 24 fps by
+//! default), Cosmos-Transfer2.5 and Cosmos3 — not Cosmos-Predict 2.5, whose repository ships a
+//! Gradio app (`gradio_app/`), not this API. So this backend reaches a Predict 2.5 model only
+//! through a server of your own that speaks the NIM shape below; with a NIM it runs Predict1.
+//! The generated video's own frame count and rate are what the [`Dream`] records (read from the
+//! file), whatever was asked.
 //!
 //! `GET {base_url}/v1/health/ready` must answer 200 (NIM: `{"status": "ready"}`), then one
 //! `POST {base_url}/v1/infer` with
 //! `{"prompt", "image": "data:image/png;base64,…", "seed", "guidance_scale", "steps",
-//!   "negative_prompt"?, "video_params"?: {"height", "width", "frames_count", "frames_per_sec"}}`
-//! is answered `{"b64_video": "<base64 MP4>", …}`. The video is decoded, checked to be an MP4
+//!   "prompt_upsampling": false, "negative_prompt"?,
+//!   "video_params"?: {"height", "width", "frames_count"?, "frames_per_sec"?}}`
+//! is answered `{"b64_video": "<base64 MP4>", …}`. The NIM rewrites the prompt with its own
+//! upsampler unless `prompt_upsampling` is false (its default is true), which would replace the
+//! refiner's carefully grounded prompt; it is sent false unless `prompt_upsampling=true`. Seeds
+//! must lie in [0, 4294967295] (the NIM's documented range); a larger one is a configuration error
+//! before any request. The image is the scene normalised to 8-bit RGB. The video is decoded, checked to be an MP4
 //! (an `ftyp` box first), written to `out_dir/dream.mp4` and probed; a base64 string cut short
 //! in transit fails either the decoding or the probe, with an error saying which.
 //!
@@ -21,7 +34,10 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use super::CosmosSettings;
-use crate::dream::{cosmos_input_transform, probe_video, read_scene, Dream, DreamError, DreamRequest, Dreamer};
+use crate::dream::{cosmos_input_transform, probe_video, read_scene_rgb, Dream, DreamError, DreamRequest, Dreamer};
+
+/// The largest seed the Cosmos NIM accepts (its sampling parameters: `[0, 4294967295]`).
+pub const MAX_NIM_SEED: u64 = u32::MAX as u64;
 use crate::backend::excerpt;
 use crate::backend::http::{self, Client, Failure};
 use crate::backend::ApiKey;
@@ -52,10 +68,14 @@ pub struct CosmosHttpConfig {
     pub check_health: bool,
     /// Send `video_params` (some deployments reject fields they do not know).
     pub send_video_params: bool,
-    /// Frames requested in `video_params`.
-    pub frames: u32,
-    /// Frame rate requested in `video_params`.
-    pub fps: u32,
+    /// Frames requested in `video_params` (`None`: the server's own default, e.g. 121 for a
+    /// Predict1 NIM); the dream records the video's actual count either way.
+    pub frames: Option<u32>,
+    /// Frame rate requested in `video_params` (`None`: the server's own, e.g. 24 fps).
+    pub fps: Option<u32>,
+    /// Let the server rewrite the prompt with its upsampler (NIM default true; sent false here
+    /// unless set, so the refined prompt is what conditions the video).
+    pub prompt_upsampling: bool,
     /// Image field encoding.
     pub image_encoding: ImageEncoding,
     /// Largest accepted response, bytes.
@@ -73,11 +93,12 @@ impl Default for CosmosHttpConfig {
             request_timeout_s: 3600.0,
             check_health: true,
             send_video_params: false,
-            frames: 93,
-            fps: 16,
+            frames: None,
+            fps: None,
+            prompt_upsampling: false,
             image_encoding: ImageEncoding::DataUrl,
             max_response_bytes: 1 << 30,
-            generation: CosmosSettings { model: "nvidia/cosmos-predict2.5-2b".into(), ..CosmosSettings::default() },
+            generation: CosmosSettings { model: "nvidia/cosmos-predict1-7b-video2world".into(), ..CosmosSettings::default() },
         }
     }
 }
@@ -93,6 +114,7 @@ impl CosmosHttpConfig {
             _ => Err(cfg_err(format!("must be true or false, got \"{v}\""))),
         };
         let whole = |v: &str| v.parse::<u32>().map_err(|_| cfg_err(format!("must be a whole number, got \"{v}\"")));
+        let whole_or_server = |v: &str| if v == "server" || v == "none" { Ok(None) } else { whole(v).map(Some) };
         match key {
             "base_url" | "url" => self.base_url = value.to_string(),
             "api_key_env" => self.api_key_env = (!value.is_empty()).then(|| value.to_string()),
@@ -100,8 +122,9 @@ impl CosmosHttpConfig {
             "request_timeout_s" | "timeout_s" => self.request_timeout_s = num(value)?,
             "check_health" => self.check_health = boolean(value)?,
             "send_video_params" => self.send_video_params = boolean(value)?,
-            "frames" => self.frames = whole(value)?,
-            "fps" => self.fps = whole(value)?,
+            "frames" => self.frames = whole_or_server(value)?,
+            "fps" => self.fps = whole_or_server(value)?,
+            "prompt_upsampling" => self.prompt_upsampling = boolean(value)?,
             "image_encoding" => {
                 self.image_encoding = match value {
                     "data_url" => ImageEncoding::DataUrl,
@@ -111,7 +134,7 @@ impl CosmosHttpConfig {
             }
             other => {
                 if !self.generation.set(other, value)? {
-                    return Err(cfg_err("is not a setting of the cosmos-http dreamer (base_url, api_key_env, connect_timeout_s, request_timeout_s, check_health, send_video_params, frames, fps, image_encoding, model, guidance, num_steps, resolution, negative_prompt)".into()));
+                    return Err(cfg_err("is not a setting of the cosmos-http dreamer (base_url, api_key_env, connect_timeout_s, request_timeout_s, check_health, send_video_params, frames, fps, prompt_upsampling, image_encoding, model, guidance, num_steps, resolution, negative_prompt)".into()));
                 }
             }
         }
@@ -136,8 +159,8 @@ impl CosmosHttpConfig {
                 return bad(field, format!("must be in (0, {}] s, got {v}", super::MAX_TIMEOUT_S));
             }
         }
-        if self.frames == 0 || self.fps == 0 {
-            return bad("frames", format!("frames and fps must be > 0, got {} and {}", self.frames, self.fps));
+        if self.frames == Some(0) || self.fps == Some(0) {
+            return bad("frames", format!("frames and fps must be > 0 (or server), got {:?} and {:?}", self.frames, self.fps));
         }
         Ok(())
     }
@@ -223,6 +246,7 @@ impl Dreamer for CosmosHttpDreamer {
             json!({
                 "backend": "cosmos-http", "generation": c.generation.fingerprint(),
                 "video_params": c.send_video_params.then(|| json!([c.frames, c.fps])),
+                "prompt_upsampling": c.prompt_upsampling,
             })
             .to_string(),
         )
@@ -231,12 +255,19 @@ impl Dreamer for CosmosHttpDreamer {
     fn dream(&self, req: &DreamRequest<'_>) -> Result<Dream, DreamError> {
         let c = &self.config;
         let g = &c.generation;
-        let (bytes, header) = read_scene(req.scene_path)?;
+        if req.seed > MAX_NIM_SEED {
+            return Err(DreamError::Config {
+                field: "seed".into(),
+                reason: format!("must be in 0..={MAX_NIM_SEED} for the Cosmos NIM API, got {}", req.seed),
+            });
+        }
+        let scene = read_scene_rgb(req.scene_path)?;
+        let (bytes, header) = (&scene.bytes, scene.header);
         let transform = cosmos_input_transform(header.width, header.height, g.width, g.height)?;
         if c.check_health {
             self.check_ready(req)?;
         }
-        let b64 = base64::engine::general_purpose::STANDARD.encode(&bytes);
+        let b64 = base64::engine::general_purpose::STANDARD.encode(bytes);
         let image = match c.image_encoding {
             ImageEncoding::DataUrl => format!("data:{};base64,{b64}", header.mime),
             ImageEncoding::Base64 => b64,
@@ -247,12 +278,20 @@ impl Dreamer for CosmosHttpDreamer {
             "seed": req.seed,
             "guidance_scale": f64::from(g.guidance),
             "steps": g.num_steps,
+            "prompt_upsampling": c.prompt_upsampling,
         });
         if let Some(n) = &g.negative_prompt {
             body["negative_prompt"] = json!(n);
         }
         if c.send_video_params {
-            body["video_params"] = json!({"height": g.height, "width": g.width, "frames_count": c.frames, "frames_per_sec": c.fps});
+            let mut vp = json!({"height": g.height, "width": g.width});
+            if let Some(f) = c.frames {
+                vp["frames_count"] = json!(f);
+            }
+            if let Some(f) = c.fps {
+                vp["frames_per_sec"] = json!(f);
+            }
+            body["video_params"] = vp;
         }
         let url = http::join_url(&c.base_url, "v1/infer");
         let payload = serde_json::to_vec(&body).map_err(|e| DreamError::Backend { backend: self.name().into(), message: e.to_string() })?;
