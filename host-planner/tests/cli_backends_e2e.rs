@@ -125,6 +125,12 @@ fn plan_with_the_openai_refiner_and_the_cosmos_dreamer_runs_end_to_end() {
     assert!(plan.to_string().contains("waypoints"), "{plan}");
     let report_text = report.to_string();
     assert!(report_text.contains("cosmos") && report_text.contains("openai"), "backends recorded: {report_text}");
+    // How the VLM was asked is in the report: the response format that answered, and the scene
+    // it saw (this 1280x704 RGB PNG within the pixel budget goes as it is).
+    let provenance = &report["task"]["provenance"];
+    assert_eq!(provenance["structured_output"]["used"], "json_schema", "{provenance}");
+    assert_eq!(provenance["structured_output"]["refused"], json!([]), "{provenance}");
+    assert_eq!((provenance["scene_input"]["sent_width"].as_u64(), provenance["scene_input"]["converted"].as_bool()), (Some(1280), Some(false)), "{provenance}");
     for f in ["plan.bin", "trajectory.csv", "overlay.png", "plot.png", "annotated.mp4"] {
         assert!(out_dir.join(f).is_file(), "{f} missing");
     }

@@ -223,10 +223,10 @@ fn a_server_rejecting_json_schema_gets_json_object_and_the_report_says_so() {
     assert_eq!(so.refused.len(), 1);
     assert_eq!((so.refused[0].format.as_str(), so.refused[0].status), ("json_schema", 400));
     assert!(so.refused[0].message.contains("xgrammar"));
-    // What plan.json carries (the task is serialised into it as is).
-    let plan_json = serde_json::to_value(&task).unwrap();
-    assert_eq!(plan_json["provenance"]["structured_output"]["used"], "json_object");
-    assert_eq!(plan_json["provenance"]["scene_input"]["sent_width"], 1280);
+    // What report.json's `task` carries (the task is serialised into it as is).
+    let in_report = serde_json::to_value(&task).unwrap();
+    assert_eq!(in_report["provenance"]["structured_output"]["used"], "json_object");
+    assert_eq!(in_report["provenance"]["scene_input"]["sent_width"], 1280);
 }
 
 #[test]
