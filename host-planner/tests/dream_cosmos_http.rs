@@ -284,3 +284,31 @@ fn slow_generation_times_out_and_can_be_cancelled() {
     assert_eq!(case.run(&dreamer), Err(DreamError::Cancelled));
     canceller.join().unwrap();
 }
+
+#[test]
+fn a_pixel_budget_shrinks_the_image_sent_and_the_transform_still_starts_at_the_photo() {
+    if !ffmpeg_or_skip("a_pixel_budget_shrinks_the_image_sent_and_the_transform_still_starts_at_the_photo") {
+        return;
+    }
+    let case = Case::new("nim-budget");
+    std::fs::write(&case.scene, backend_common::real_png(1920, 1080)).unwrap();
+    let (_, video) = video_b64(&case.dir);
+    let server = Server::start(2, nim(200, Reply::Status(200, json!({"b64_video": video}).to_string())));
+    let mut c = config(&server.base);
+    c.set("max_pixels", "200000").unwrap();
+    let dream = case.run(&CosmosHttpDreamer::new(c).unwrap()).unwrap();
+    let image = server.seen()[1].json()["image"].as_str().unwrap().strip_prefix("data:image/png;base64,").unwrap().to_string();
+    let sent = image::load_from_memory(&base64::engine::general_purpose::STANDARD.decode(image).unwrap()).unwrap();
+    assert!(u64::from(sent.width()) * u64::from(sent.height()) <= 200_000, "{}x{}", sent.width(), sent.height());
+    // Photo → frames: the shrink composed with Cosmos's cover-and-crop of the sent image, which
+    // is the direct photo → frames transform up to the sent image's rounding (a pixel).
+    let direct = cosmos_input_transform(1920, 1080, 320, 176).unwrap();
+    let t = dream.transform;
+    assert_eq!((t.width_px, t.height_px), (320, 176));
+    assert!((t.scale_x - direct.scale_x).abs() * 1920.0 <= 1.0 && (t.scale_y - direct.scale_y).abs() * 1080.0 <= 1.0, "{t:?} vs {direct:?}");
+    assert!(t.crop_x_px.abs_diff(direct.crop_x_px) <= 1 && t.crop_y_px.abs_diff(direct.crop_y_px) <= 1, "{t:?} vs {direct:?}");
+    // Below the output resolution the budget is refused.
+    let mut c = config(&server.base);
+    c.set("max_pixels", "1000").unwrap();
+    assert!(matches!(CosmosHttpDreamer::new(c), Err(DreamError::Config { field, .. }) if field == "max_pixels"));
+}

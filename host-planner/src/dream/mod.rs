@@ -361,11 +361,23 @@ pub fn cosmos_input_transform(width: u32, height: u32, target_width: u32, target
     })
 }
 
-/// Read a scene and normalise it to 8-bit RGB for a video model (no pixel budget: the models
-/// resize the input themselves, so the photo keeps its size and the recorded transform holds).
-pub(crate) fn read_scene_rgb(path: &Path) -> Result<crate::backend::scene::NormalisedScene, DreamError> {
+/// Read a scene and normalise it to 8-bit RGB for a video model, shrunk to `max_pixels` if set
+/// (`None`: the photo's size; the models resize the input themselves), with the transform from the
+/// **photo** to the generated frames: our shrink (a pure scale, pixel centres onto pixel centres)
+/// composed with Cosmos's cover-and-crop of the image sent, so intrinsics follow either way.
+pub(crate) fn read_scene_rgb(
+    path: &Path,
+    max_pixels: Option<u64>,
+    target_width: u32,
+    target_height: u32,
+) -> Result<(crate::backend::scene::NormalisedScene, ResizeCrop), DreamError> {
     let bytes = std::fs::read(path).map_err(|e| DreamError::Scene { path: path.to_path_buf(), reason: e.to_string() })?;
-    crate::backend::scene::normalise(&bytes, None).map_err(|e| DreamError::Scene { path: path.to_path_buf(), reason: e.to_string() })
+    let scene = crate::backend::scene::normalise(&bytes, max_pixels).map_err(|e| DreamError::Scene { path: path.to_path_buf(), reason: e.to_string() })?;
+    let mut t = cosmos_input_transform(scene.header.width, scene.header.height, target_width, target_height)?;
+    let (sx, sy) = scene.input.scale();
+    t.scale_x *= sx;
+    t.scale_y *= sy;
+    Ok((scene, t))
 }
 
 /// Read an image file's bytes and header, as a [`DreamError::Scene`] on failure.

@@ -34,7 +34,7 @@ use serde_json::json;
 
 use super::CosmosSettings;
 use crate::cancel::CancelToken;
-use crate::dream::{cosmos_input_transform, probe_video, read_scene_rgb, Dream, DreamError, DreamRequest, Dreamer};
+use crate::dream::{probe_video, read_scene_rgb, Dream, DreamError, DreamRequest, Dreamer};
 
 /// The oldest cosmos-predict2.5 release this backend is written for: its `examples/inference.py`
 /// takes `-i SPEC -o OUTDIR --model NAME` and its `InferenceArguments` have `name`, `num_steps`,
@@ -170,7 +170,7 @@ impl CosmosCommandConfig {
                 if !self.generation.set(other, value)? {
                     return Err(DreamError::Config {
                         field: other.into(),
-                        reason: "is not a setting of the cosmos dreamer (checkout, python, script, gpus, version_check, command, extra_args, env, timeout_s, kill_grace_s, log_echo, model, guidance, num_steps, resolution, negative_prompt)".into(),
+                        reason: "is not a setting of the cosmos dreamer (checkout, python, script, gpus, version_check, command, extra_args, env, timeout_s, kill_grace_s, log_echo, model, guidance, num_steps, resolution, negative_prompt, max_pixels)".into(),
                     });
                 }
             }
@@ -380,9 +380,8 @@ impl Dreamer for CosmosCommandDreamer {
         let cfg = &self.config;
         let g = &cfg.generation;
         let checkout = self.check_checkout()?;
-        let scene = read_scene_rgb(req.scene_path)?;
+        let (scene, transform) = read_scene_rgb(req.scene_path, g.max_pixels, g.width, g.height)?;
         let (bytes, header) = (&scene.bytes, scene.header);
-        let transform = cosmos_input_transform(header.width, header.height, g.width, g.height)?;
         if req.cancel.is_cancelled() {
             return Err(DreamError::Cancelled);
         }

@@ -59,11 +59,15 @@ pub struct CosmosSettings {
     pub height: u32,
     /// Negative prompt; `None` keeps the model's default.
     pub negative_prompt: Option<String>,
+    /// Largest input image sent, pixels (`None`: the photo's own size). Cosmos shrinks the input
+    /// to the output resolution anyway; a budget only makes the request smaller (a 12 MP PNG is
+    /// ~35 MB of base64 to a server). The recorded transform includes the shrink.
+    pub max_pixels: Option<u64>,
 }
 
 impl Default for CosmosSettings {
     fn default() -> Self {
-        Self { model: "2B/post-trained".into(), guidance: 7, num_steps: 35, width: 1280, height: 704, negative_prompt: None }
+        Self { model: "2B/post-trained".into(), guidance: 7, num_steps: 35, width: 1280, height: 704, negative_prompt: None, max_pixels: None }
     }
 }
 
@@ -89,6 +93,7 @@ impl CosmosSettings {
                 self.height = u32::try_from(num(h)?).unwrap_or(u32::MAX);
             }
             "negative_prompt" => self.negative_prompt = (!value.is_empty()).then(|| value.to_string()),
+            "max_pixels" => self.max_pixels = if value == "none" { None } else { Some(num(value)?) },
             _ => return Ok(false),
         }
         Ok(true)
@@ -109,6 +114,11 @@ impl CosmosSettings {
         // The tokenizer works on 16-pixel blocks; Cosmos's own resolutions are multiples of 16.
         if self.width == 0 || self.height == 0 || !self.width.is_multiple_of(16) || !self.height.is_multiple_of(16) || self.width > 4096 || self.height > 4096 {
             return bad("resolution", format!("must be positive multiples of 16 up to 4096, got {}x{}", self.width, self.height));
+        }
+        if let Some(m) = self.max_pixels
+            && m < u64::from(self.width) * u64::from(self.height)
+        {
+            return bad("max_pixels", format!("must be at least the output's {}x{} = {} px (or none), got {m}", self.width, self.height, u64::from(self.width) * u64::from(self.height)));
         }
         Ok(())
     }
@@ -133,10 +143,15 @@ impl CosmosSettings {
 
     /// A stable description of everything here, for cache keys.
     pub(crate) fn fingerprint(&self) -> Value {
-        json!({
+        let mut f = json!({
             "model": self.model, "guidance": self.guidance, "num_steps": self.num_steps,
             "width": self.width, "height": self.height, "negative_prompt": self.negative_prompt,
-        })
+        });
+        // Only when set, so that existing cache entries (made at the photo's size) keep their keys.
+        if let Some(m) = self.max_pixels {
+            f["max_pixels"] = json!(m);
+        }
+        f
     }
 }
 

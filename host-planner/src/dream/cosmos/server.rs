@@ -34,7 +34,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use super::CosmosSettings;
-use crate::dream::{cosmos_input_transform, probe_video, read_scene_rgb, Dream, DreamError, DreamRequest, Dreamer};
+use crate::dream::{probe_video, read_scene_rgb, Dream, DreamError, DreamRequest, Dreamer};
 
 /// The largest seed the Cosmos NIM accepts (its sampling parameters: `[0, 4294967295]`).
 pub const MAX_NIM_SEED: u64 = u32::MAX as u64;
@@ -134,7 +134,7 @@ impl CosmosHttpConfig {
             }
             other => {
                 if !self.generation.set(other, value)? {
-                    return Err(cfg_err("is not a setting of the cosmos-http dreamer (base_url, api_key_env, connect_timeout_s, request_timeout_s, check_health, send_video_params, frames, fps, prompt_upsampling, image_encoding, model, guidance, num_steps, resolution, negative_prompt)".into()));
+                    return Err(cfg_err("is not a setting of the cosmos-http dreamer (base_url, api_key_env, connect_timeout_s, request_timeout_s, check_health, send_video_params, frames, fps, prompt_upsampling, image_encoding, model, guidance, num_steps, resolution, negative_prompt, max_pixels)".into()));
                 }
             }
         }
@@ -261,9 +261,8 @@ impl Dreamer for CosmosHttpDreamer {
                 reason: format!("must be in 0..={MAX_NIM_SEED} for the Cosmos NIM API, got {}", req.seed),
             });
         }
-        let scene = read_scene_rgb(req.scene_path)?;
+        let (scene, transform) = read_scene_rgb(req.scene_path, g.max_pixels, g.width, g.height)?;
         let (bytes, header) = (&scene.bytes, scene.header);
-        let transform = cosmos_input_transform(header.width, header.height, g.width, g.height)?;
         if c.check_health {
             self.check_ready(req)?;
         }
