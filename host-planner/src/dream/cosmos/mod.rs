@@ -2,10 +2,16 @@
 //!
 //! Two ways to reach it:
 //! * [`CosmosCommandDreamer`] runs the official `examples/inference.py` of a
-//!   `cosmos-predict2.5` checkout (or `torchrun` over several GPUs) on an inference spec it
-//!   writes, streams the log with progress, and collects `OUTDIR/NAME.mp4`;
-//! * [`CosmosHttpDreamer`] calls a served model NIM-style: `GET /v1/health/ready`, then
-//!   `POST /v1/infer` with the prompt and the image as base64, answered with `b64_video`.
+//!   `cosmos-predict2.5` checkout ([`MIN_VERSION`] or later, checked from the checkout; several
+//!   GPUs through `PYTHON -m torch.distributed.run`) on an inference spec it writes, streams the
+//!   log with progress, and collects `OUTDIR/NAME.mp4`;
+//! * [`CosmosHttpDreamer`] speaks NVIDIA's Cosmos NIM API: `GET /v1/health/ready`, then
+//!   `POST /v1/infer` with the prompt and the image as base64, answered with `b64_video`. The NIMs
+//!   serve Cosmos-Predict1 (and Transfer2.5, Cosmos3), not Predict 2.5; a Predict 2.5 model is
+//!   reachable this way only behind a server of your own that speaks the same API.
+//!
+//! Both send the scene normalised to 8-bit RGB ([`crate::backend::scene`]) at the photo's size:
+//! cosmos-predict2.5 opens its input without converting it to RGB.
 //!
 //! Both record the transform Cosmos applies to the input image ([`super::cosmos_input_transform`]:
 //! resize so the image covers the target resolution, then centre-crop; native output 1280×704,
@@ -24,8 +30,8 @@
 mod command;
 mod server;
 
-pub use command::{CosmosCommandConfig, CosmosCommandDreamer, LogEcho};
-pub use server::{CosmosHttpConfig, CosmosHttpDreamer, ImageEncoding};
+pub use command::{checkout_version, CosmosCommandConfig, CosmosCommandDreamer, LogEcho, MIN_VERSION};
+pub use server::{CosmosHttpConfig, CosmosHttpDreamer, ImageEncoding, MAX_NIM_SEED};
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -53,11 +59,15 @@ pub struct CosmosSettings {
     pub height: u32,
     /// Negative prompt; `None` keeps the model's default.
     pub negative_prompt: Option<String>,
+    /// Largest input image sent, pixels (`None`: the photo's own size). Cosmos shrinks the input
+    /// to the output resolution anyway; a budget only makes the request smaller (a 12 MP PNG is
+    /// ~35 MB of base64 to a server). The recorded transform includes the shrink.
+    pub max_pixels: Option<u64>,
 }
 
 impl Default for CosmosSettings {
     fn default() -> Self {
-        Self { model: "2B/post-trained".into(), guidance: 7, num_steps: 35, width: 1280, height: 704, negative_prompt: None }
+        Self { model: "2B/post-trained".into(), guidance: 7, num_steps: 35, width: 1280, height: 704, negative_prompt: None, max_pixels: None }
     }
 }
 
@@ -83,6 +93,7 @@ impl CosmosSettings {
                 self.height = u32::try_from(num(h)?).unwrap_or(u32::MAX);
             }
             "negative_prompt" => self.negative_prompt = (!value.is_empty()).then(|| value.to_string()),
+            "max_pixels" => self.max_pixels = if value == "none" { None } else { Some(num(value)?) },
             _ => return Ok(false),
         }
         Ok(true)
@@ -103,6 +114,11 @@ impl CosmosSettings {
         // The tokenizer works on 16-pixel blocks; Cosmos's own resolutions are multiples of 16.
         if self.width == 0 || self.height == 0 || !self.width.is_multiple_of(16) || !self.height.is_multiple_of(16) || self.width > 4096 || self.height > 4096 {
             return bad("resolution", format!("must be positive multiples of 16 up to 4096, got {}x{}", self.width, self.height));
+        }
+        if let Some(m) = self.max_pixels
+            && m < u64::from(self.width) * u64::from(self.height)
+        {
+            return bad("max_pixels", format!("must be at least the output's {}x{} = {} px (or none), got {m}", self.width, self.height, u64::from(self.width) * u64::from(self.height)));
         }
         Ok(())
     }
@@ -127,10 +143,15 @@ impl CosmosSettings {
 
     /// A stable description of everything here, for cache keys.
     pub(crate) fn fingerprint(&self) -> Value {
-        json!({
+        let mut f = json!({
             "model": self.model, "guidance": self.guidance, "num_steps": self.num_steps,
             "width": self.width, "height": self.height, "negative_prompt": self.negative_prompt,
-        })
+        });
+        // Only when set, so that existing cache entries (made at the photo's size) keep their keys.
+        if let Some(m) = self.max_pixels {
+            f["max_pixels"] = json!(m);
+        }
+        f
     }
 }
 
