@@ -371,8 +371,8 @@ struct Message {
     with_image: bool,
 }
 
-enum Attempt {
-    Done(Box<RefinedTask>),
+enum Attempt<T> {
+    Done(Box<T>),
     /// Retry after backoff; the failure is remembered for the final error.
     Retry(LastFailure),
     /// HTTP 400/422: the server refused the request; step down the response-format ladder.
@@ -470,8 +470,9 @@ impl OpenAiRefiner {
         )
     }
 
-    /// The JSON request body for `messages` in this refiner's dialect, asking for `format`.
-    fn body(&self, messages: &[Message], mime: &str, image_b64: &str, format: ResponseFormat) -> Value {
+    /// The JSON request body for `messages` in this refiner's dialect, asking for `format` with
+    /// `schema` (named `schema_name`).
+    fn body(&self, messages: &[Message], mime: &str, image_b64: &str, format: ResponseFormat, schema: &Value, schema_name: &str) -> Value {
         let c = &self.config;
         match c.dialect {
             Dialect::OpenAi | Dialect::LlamaCpp => {
@@ -490,9 +491,9 @@ impl OpenAiRefiner {
                     .collect();
                 let response_format = match (format, c.dialect) {
                     (ResponseFormat::JsonSchema, Dialect::OpenAi) => {
-                        Some(json!({"type": "json_schema", "json_schema": {"name": "refined_task", "schema": reply_schema(), "strict": true}}))
+                        Some(json!({"type": "json_schema", "json_schema": {"name": schema_name, "schema": schema, "strict": true}}))
                     }
-                    (ResponseFormat::JsonSchema, _) => Some(json!({"type": "json_object", "schema": reply_schema()})),
+                    (ResponseFormat::JsonSchema, _) => Some(json!({"type": "json_object", "schema": schema})),
                     (ResponseFormat::JsonObject, _) => Some(json!({"type": "json_object"})),
                     (ResponseFormat::None, _) => None,
                 };
@@ -528,7 +529,7 @@ impl OpenAiRefiner {
                 }
                 let mut body = json!({"model": c.model, "messages": msgs, "stream": false, "options": options});
                 match format {
-                    ResponseFormat::JsonSchema => body["format"] = reply_schema(),
+                    ResponseFormat::JsonSchema => body["format"] = schema.clone(),
                     ResponseFormat::JsonObject => body["format"] = json!("json"),
                     ResponseFormat::None => {}
                 }
@@ -561,13 +562,15 @@ impl OpenAiRefiner {
         Ok(content.to_string())
     }
 
-    fn attempt(&self, body: &Value, limits: &ReplyLimits, messages: &mut Vec<Message>, req: &RefineRequest<'_>) -> Attempt {
+    /// One request; `parse` turns the reply's text into the answer or says what is wrong with it
+    /// (`Err((what to tell the model, the error for the record))`).
+    fn attempt<T>(&self, body: &Value, messages: &mut Vec<Message>, cancel: &crate::cancel::CancelToken, parse: &dyn Fn(&str) -> Result<T, (String, String)>) -> Attempt<T> {
         let url = self.url();
         let bytes = match serde_json::to_vec(body) {
             Ok(b) => b,
             Err(e) => return Attempt::Fatal(RefineError::Backend { backend: "openai".into(), message: format!("cannot encode the request: {e}") }),
         };
-        let resp = match self.client.post_json(&url, &http::bearer(self.key.as_ref()), bytes, req.cancel) {
+        let resp = match self.client.post_json(&url, &http::bearer(self.key.as_ref()), bytes, cancel) {
             Ok(r) => r,
             Err(Failure::Cancelled) => return Attempt::Fatal(RefineError::Cancelled),
             Err(Failure::Timeout) => return Attempt::Retry(LastFailure::Timeout),
@@ -592,48 +595,39 @@ impl OpenAiRefiner {
             Ok(c) => c,
             Err(reason) => return Attempt::Retry(LastFailure::Invalid { reason, excerpt: excerpt(&text, 300) }),
         };
-        match parse_reply(&content, limits) {
-            Ok(reply) => Attempt::Done(Box::new(reply.into_task(
-                req.command,
-                Provenance { backend: self.name().to_string(), model: self.config.model.clone(), ..Provenance::default() },
-            ))),
-            Err(v) => {
+        match parse(&content) {
+            Ok(answer) => Attempt::Done(Box::new(answer)),
+            Err((tell, reason)) => {
                 // Show the model its reply and what was wrong with it, so the retry can differ.
                 messages.push(Message { role: "assistant", text: content.clone(), with_image: false });
-                messages.push(Message {
-                    role: "user",
-                    text: format!("That reply is invalid at {}: {}. Reply again with only the corrected JSON object.", v.path, v.message),
-                    with_image: false,
-                });
-                Attempt::Retry(LastFailure::Invalid { reason: v.to_string(), excerpt: excerpt(&content, 300) })
+                messages.push(Message { role: "user", text: format!("That reply is invalid {tell}. Reply again with only the corrected JSON object."), with_image: false });
+                Attempt::Retry(LastFailure::Invalid { reason, excerpt: excerpt(&content, 300) })
             }
         }
     }
-}
 
-impl Refiner for OpenAiRefiner {
-    fn name(&self) -> &str {
-        "openai"
-    }
-
-    fn refine(&self, req: &RefineRequest<'_>) -> Result<RefinedTask, RefineError> {
-        let scene = scene::normalise(req.scene_bytes, self.config.max_pixels)
-            .map_err(|e| RefineError::Scene { path: req.scene_path.to_path_buf(), reason: e.to_string() })?;
-        let header = scene.header;
-        if req.command.trim().is_empty() {
-            return Err(RefineError::Config { field: "command".into(), reason: "must not be empty".into() });
-        }
-        // The model sees (and answers in) the sent image's pixels.
-        let limits = ReplyLimits {
-            image_width: header.width,
-            image_height: header.height,
-            pixel_tolerance: self.config.pixel_tolerance,
-            max_speed_m_s: req.robot.limits.max_linear_m_s,
-        };
-        let image_b64 = base64::engine::general_purpose::STANDARD.encode(&scene.bytes);
+    /// Asks the server for one JSON answer: the system and user turns (the user's with the
+    /// image), the response-format ladder from the configured rung on a 400/422, retries with
+    /// backoff on timeouts, 5xx and invalid replies (the model shown its reply and the error),
+    /// `parse` validating each reply. What structured output took is returned beside the answer.
+    /// Over 120 lines: the retry loop's branches share the ladder's state; split when it grows.
+    #[allow(clippy::too_many_arguments)]
+    pub fn ask_json<T>(
+        &self,
+        system: &str,
+        user: &str,
+        image: (&str, &[u8]),
+        schema_name: &str,
+        schema: &Value,
+        parse: &dyn Fn(&str) -> Result<T, (String, String)>,
+        cancel: &crate::cancel::CancelToken,
+        image_size: (u32, u32),
+    ) -> Result<(T, StructuredOutput), RefineError> {
+        let (mime, image_bytes) = image;
+        let image_b64 = base64::engine::general_purpose::STANDARD.encode(image_bytes);
         let mut messages = vec![
-            Message { role: "system", text: SYSTEM_PROMPT.to_string(), with_image: false },
-            Message { role: "user", text: Self::user_text(req, header.width, header.height), with_image: true },
+            Message { role: "system", text: system.to_string(), with_image: false },
+            Message { role: "user", text: user.to_string(), with_image: true },
         ];
         let mut format = self.config.response_format;
         let mut record = StructuredOutput { used: format.as_str().into(), refused: vec![], invalid_replies: 0 };
@@ -648,20 +642,16 @@ impl Refiner for OpenAiRefiner {
                     Duration::from_secs_f64(self.config.max_backoff_s),
                     attempt - 1,
                 );
-                if req.cancel.sleep(wait) {
+                if cancel.sleep(wait) {
                     return Err(RefineError::Cancelled);
                 }
             }
             requests += 1;
-            let body = self.body(&messages, header.mime, &image_b64, format);
-            match self.attempt(&body, &limits, &mut messages, req) {
-                Attempt::Done(mut task) => {
-                    map_to_photo(&mut task, &scene.input);
+            let body = self.body(&messages, mime, &image_b64, format, schema, schema_name);
+            match self.attempt(&body, &mut messages, cancel, parse) {
+                Attempt::Done(answer) => {
                     record.used = format.as_str().into();
-                    task.provenance.scene_input = Some(scene.input.clone());
-                    task.provenance.structured_output = Some(record);
-                    super::ground::fill_ground(&mut task, req.camera, scene.input.photo_width, scene.input.photo_height);
-                    return Ok(*task);
+                    return Ok((*answer, record));
                 }
                 Attempt::Refused { status, body } => {
                     let url = self.url();
@@ -672,8 +662,8 @@ impl Refiner for OpenAiRefiner {
                             body_excerpt: format!(
                                 "{} (the {}x{} image and prompt exceed the model's context: lower the refiner's max_pixels, now {}, or raise the server's context length, e.g. vLLM --max-model-len)",
                                 excerpt(&body, 300),
-                                header.width,
-                                header.height,
+                                image_size.0,
+                                image_size.1,
                                 self.config.max_pixels.map_or("none".to_string(), |m| m.to_string()),
                             ),
                             attempts: attempt,
@@ -718,6 +708,41 @@ impl Refiner for OpenAiRefiner {
             LastFailure::Http { status, body } => RefineError::Http { url, status, body_excerpt: excerpt(&body, 400), attempts },
             LastFailure::Invalid { reason, excerpt } => RefineError::InvalidReply { attempts, reason, excerpt },
         })
+    }
+}
+
+impl Refiner for OpenAiRefiner {
+    fn name(&self) -> &str {
+        "openai"
+    }
+
+    fn refine(&self, req: &RefineRequest<'_>) -> Result<RefinedTask, RefineError> {
+        let scene = scene::normalise(req.scene_bytes, self.config.max_pixels)
+            .map_err(|e| RefineError::Scene { path: req.scene_path.to_path_buf(), reason: e.to_string() })?;
+        let header = scene.header;
+        if req.command.trim().is_empty() {
+            return Err(RefineError::Config { field: "command".into(), reason: "must not be empty".into() });
+        }
+        // The model sees (and answers in) the sent image's pixels.
+        let limits = ReplyLimits {
+            image_width: header.width,
+            image_height: header.height,
+            pixel_tolerance: self.config.pixel_tolerance,
+            max_speed_m_s: req.robot.limits.max_linear_m_s,
+        };
+        let command = req.command;
+        let provenance = Provenance { backend: self.name().to_string(), model: self.config.model.clone(), ..Provenance::default() };
+        let parse = |content: &str| -> Result<RefinedTask, (String, String)> {
+            parse_reply(content, &limits).map(|reply| reply.into_task(command, provenance.clone())).map_err(|v| (format!("at {}: {}", v.path, v.message), v.to_string()))
+        };
+        let user = Self::user_text(req, header.width, header.height);
+        let (mut task, record) =
+            self.ask_json(SYSTEM_PROMPT, &user, (header.mime, &scene.bytes), "refined_task", &reply_schema(), &parse, req.cancel, (header.width, header.height))?;
+        map_to_photo(&mut task, &scene.input);
+        task.provenance.scene_input = Some(scene.input.clone());
+        task.provenance.structured_output = Some(record);
+        super::ground::fill_ground(&mut task, req.camera, scene.input.photo_width, scene.input.photo_height);
+        Ok(task)
     }
 }
 
