@@ -122,6 +122,7 @@ fn run(dir: &Path, camera_file: &Path, robot_file: &Path, boxes: &Path, out: &Pa
         created_unix_ms: 1_765_000_000_000,
         dreamed: None,
         expect: Default::default(),
+        judge: None,
         cancel: &cancel,
         progress: &mut progress,
     })

@@ -66,6 +66,7 @@ fn run(case: &Path, detections: DetectionSource) -> ExtractOutcome {
         created_unix_ms: 0,
         dreamed: None,
         expect: Default::default(),
+        judge: None,
         cancel: &cancel,
         progress: &mut progress,
     })

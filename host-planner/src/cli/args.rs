@@ -87,17 +87,38 @@ pub struct BackendArgs {
     /// Each server dreams one candidate at a time; the report names each candidate's server.
     #[arg(long = "dream-server", value_name = "LABEL[:KEY=VALUE,...]")]
     pub dream_servers: Vec<String>,
+    /// A VLM judge of each dream beside the geometric checks: `openai` (an OpenAI-compatible
+    /// server, configured like the openai refiner with --judge-opt). Off by default.
+    #[arg(long, value_name = "BACKEND")]
+    pub judge: Option<String>,
+    /// Judge setting `key=value` (repeatable; the openai refiner's keys: base_url, model,
+    /// dialect, api_key_env, …).
+    #[arg(long = "judge-opt", value_name = "KEY=VALUE")]
+    pub judge_opts: Vec<String>,
 }
 
 impl BackendArgs {
     /// The built-in refiner and dreamer.
     pub fn builtin() -> Self {
-        Self { refiner: "builtin".into(), refiner_opts: Vec::new(), dreamer: "builtin".into(), dreamer_opts: Vec::new(), dream_servers: Vec::new() }
+        Self { refiner: "builtin".into(), refiner_opts: Vec::new(), dreamer: "builtin".into(), dreamer_opts: Vec::new(), dream_servers: Vec::new(), judge: None, judge_opts: Vec::new() }
     }
 
     /// The refiner's choice.
     pub fn refiner(&self) -> host_planner::pipeline::from_scene::BackendChoice<'_> {
         host_planner::pipeline::from_scene::BackendChoice { name: &self.refiner, options: &self.refiner_opts }
+    }
+
+    /// The judge, if one is asked for; a bad name or option is the user's error (exit 3).
+    pub fn judge(&self) -> Result<Option<Box<dyn host_planner::verify::judge::DreamJudge>>, String> {
+        match self.judge.as_deref() {
+            None => Ok(None),
+            Some("openai") => {
+                let cfg = host_planner::refine::openai::OpenAiConfig::default().with_options(&self.judge_opts).map_err(|e| format!("--judge-opt: {e}"))?;
+                let judge = host_planner::verify::judge::OpenAiJudge::new(cfg).map_err(|e| format!("--judge openai: {e}"))?;
+                Ok(Some(Box::new(judge)))
+            }
+            Some(other) => Err(format!("--judge {other}: unknown judge (openai)")),
+        }
     }
 
     /// The dreamer's choice.

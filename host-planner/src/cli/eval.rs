@@ -59,6 +59,10 @@ pub fn run(a: &EvalArgs) -> ExitCode {
         Ok(b) => b,
         Err(e) => return fail(json_out, exit_code::EXECUTION_FAILED, &e.to_string()),
     };
+    let judge = match a.backends.judge() {
+        Ok(j) => j,
+        Err(m) => return fail(json_out, exit_code::BAD_INPUT, &m),
+    };
     let cancel = signal_cancel_token();
     let e = &a.extraction;
     let created_unix_ms = now_ms();
@@ -74,6 +78,7 @@ pub fn run(a: &EvalArgs) -> ExitCode {
         dreamer: a.backends.dreamer(),
         dreams: a.dreams,
         dream_servers: &a.backends.dream_servers,
+        judge: judge.as_deref(),
         detector,
         settings: e.settings(created_unix_ms),
         thresholds: host_planner::verify::Thresholds::default(),

@@ -109,6 +109,7 @@ pub fn run(a: &ExtractArgs) -> ExitCode {
         created_unix_ms,
         dreamed: None,
         expect: host_planner::verify::Expectation { goal: a.expect_goal, require_rest: a.expect_goal.is_some(), ..Default::default() },
+        judge: None,
         cancel: &cancel,
         progress: &mut |stage, done, total| progress.stage(stage, done, total),
     });

@@ -66,6 +66,7 @@ pub struct PlanArgs {
 pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
     let (robot, camera) = load_robot_and_camera(&a.robot, &a.camera).map_err(|m| (exit_code::BAD_INPUT, m))?;
     let detector = a.detector.config().map_err(|e| (exit_code::BAD_INPUT, e.to_string()))?;
+    let judge = a.backends.judge().map_err(|m| (exit_code::BAD_INPUT, m))?;
     let e = &a.extraction;
     let mut progress = Progress::new(e.json);
     let cancel = signal_cancel_token();
@@ -85,6 +86,7 @@ pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
         dreams: a.dreams,
         score_all_dreams: a.score_all_dreams,
         dream_servers: &a.backends.dream_servers,
+        judge: judge.as_deref(),
         thresholds: host_planner::verify::Thresholds::default(),
         detector,
         boxes: a.detector.boxes.clone(),

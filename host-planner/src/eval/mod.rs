@@ -133,6 +133,8 @@ pub struct EvalRequest<'a> {
     pub dreams: u32,
     /// Dream servers for the candidates (as `plan --dream-server`).
     pub dream_servers: &'a [String],
+    /// The optional VLM judge (as `plan --judge`).
+    pub judge: Option<&'a dyn crate::verify::judge::DreamJudge>,
     /// The detector.
     pub detector: DetectorConfig,
     /// The extraction's settings.
@@ -284,6 +286,7 @@ fn run_trial(req: &EvalRequest<'_>, s: &ScenarioDir, t: u32) -> Result<Trial, Ev
         dreams: req.dreams,
         score_all_dreams: false,
         dream_servers: req.dream_servers,
+        judge: req.judge,
         thresholds: req.thresholds,
         detector: req.detector.clone(),
         boxes: None,

@@ -64,6 +64,8 @@ pub struct ExtractRequest<'a> {
     pub dreamed: Option<Dreamed>,
     /// What the dream check holds the video to (goal region, objects, bounds).
     pub expect: Expectation,
+    /// The optional VLM judge of a dream (`plan --judge`): asked when the dream's task is known.
+    pub judge: Option<&'a dyn crate::verify::judge::DreamJudge>,
     /// Ctrl-C.
     pub cancel: &'a CancelToken,
     /// Progress: `(stage, done, total)`.
@@ -152,8 +154,14 @@ pub fn extract(mut req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineEr
     let routed = route(&req, &found.trajectory)?;
     timer.add("path", t);
     let t = timer.start();
-    let verification = check(&req, &inputs, &seen, &found);
+    let mut verification = check(&req, &inputs, &seen, &found);
     timer.add("verify", t);
+    if let (Some(judge), Some(d), true) = (req.judge, req.dreamed.as_ref(), verification.passed) {
+        let t = timer.start();
+        let verdict = judge.judge(req.video, &d.task.command, &d.task.prompt, req.cancel);
+        verification.add(Verification::judge_check(&judge.describe(), verdict));
+        timer.add("judge", t);
+    }
     let rejected = !verification.passed;
     let truth = inputs.truth.as_ref().and_then(|tr| compare_with_truth(&found.trajectory.points, tr));
     let staged = write_outputs(&mut req, &inputs, &mut seen, &found, &routed, rejected, &mut timer)?;

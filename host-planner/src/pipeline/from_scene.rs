@@ -90,6 +90,8 @@ pub struct PlanRequest<'a> {
     /// names it in the report, the options are added to the dreamer's for that server (e.g.
     /// `gpu1:base_url=http://gpu1:8000`). Empty: one dreamer with the dreamer's options.
     pub dream_servers: &'a [String],
+    /// The optional VLM judge of each dream ([`crate::verify::judge`]), beside the geometric checks.
+    pub judge: Option<&'a dyn crate::verify::judge::DreamJudge>,
     /// The dream check's bounds.
     pub thresholds: crate::verify::Thresholds,
     /// The detector (the built-in refiner finds the robot with it too).
@@ -451,6 +453,7 @@ fn extract_candidate(req: &mut PlanRequest<'_>, task: &crate::refine::RefinedTas
         created_unix_ms: s.created_unix_ms,
         dreamed: Some(Dreamed { scene_image: req.scene_image.to_path_buf(), task: task.clone(), dream, refine_s, dream_s }),
         expect,
+        judge: req.judge,
         cancel: req.cancel,
         progress: &mut *req.progress,
     })?)

@@ -371,6 +371,10 @@ struct Message {
     with_image: bool,
 }
 
+/// Turns a reply's text into the answer, or says what is wrong with it: `Err((what to tell the
+/// model, e.g. "at target: must be an object", the error for the record))`.
+pub type ReplyParser<'a, T> = dyn Fn(&str) -> Result<T, (String, String)> + 'a;
+
 enum Attempt<T> {
     Done(Box<T>),
     /// Retry after backoff; the failure is remembered for the final error.
@@ -564,7 +568,7 @@ impl OpenAiRefiner {
 
     /// One request; `parse` turns the reply's text into the answer or says what is wrong with it
     /// (`Err((what to tell the model, the error for the record))`).
-    fn attempt<T>(&self, body: &Value, messages: &mut Vec<Message>, cancel: &crate::cancel::CancelToken, parse: &dyn Fn(&str) -> Result<T, (String, String)>) -> Attempt<T> {
+    fn attempt<T>(&self, body: &Value, messages: &mut Vec<Message>, cancel: &crate::cancel::CancelToken, parse: &ReplyParser<'_, T>) -> Attempt<T> {
         let url = self.url();
         let bytes = match serde_json::to_vec(body) {
             Ok(b) => b,
@@ -619,7 +623,7 @@ impl OpenAiRefiner {
         image: (&str, &[u8]),
         schema_name: &str,
         schema: &Value,
-        parse: &dyn Fn(&str) -> Result<T, (String, String)>,
+        parse: &ReplyParser<'_, T>,
         cancel: &crate::cancel::CancelToken,
         image_size: (u32, u32),
     ) -> Result<(T, StructuredOutput), RefineError> {

@@ -15,6 +15,8 @@
 
 use serde::Serialize;
 
+pub mod judge;
+
 /// What was measured in one frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FrameEvidence {
@@ -290,6 +292,8 @@ pub enum CheckKind {
     NoCollision,
     /// The objects stay where the photo shows them.
     StaticObjects,
+    /// The optional VLM judge ([`judge`]) says the video shows the command carried out.
+    Judge,
 }
 
 /// One check's outcome.
@@ -321,6 +325,28 @@ pub struct Verification {
 }
 
 impl Verification {
+    /// Adds a check (e.g. the judge's) and updates the verdict.
+    pub fn add(&mut self, c: Check) {
+        self.checks.push(c);
+        self.passed = self.checks.iter().all(|c| c.passed);
+    }
+
+    /// The judge's check: its verdict, or a failure naming why there is none (a dream nobody
+    /// could judge is not accepted when a judge was asked for).
+    pub fn judge_check(judge: &str, result: Result<judge::JudgeVerdict, judge::JudgeError>) -> Check {
+        match result {
+            Ok(v) => check(
+                CheckKind::Judge,
+                if v.passed { 1.0 } else { 0.0 },
+                1.0,
+                "verdict",
+                v.passed,
+                format!("the VLM judge {judge} says the video {} the command: {}", if v.passed { "shows" } else { "does not show" }, v.reason),
+            ),
+            Err(e) => check(CheckKind::Judge, 0.0, 1.0, "verdict", false, format!("the VLM judge {judge} gave no verdict: {e}")),
+        }
+    }
+
     /// The checks that failed.
     pub fn failures(&self) -> impl Iterator<Item = &Check> {
         self.checks.iter().filter(|c| !c.passed)
