@@ -47,6 +47,7 @@ pub mod link;
 pub mod offline;
 pub mod plan_build;
 pub mod pipeline;
+pub mod record;
 pub mod refine;
 pub mod report;
 pub mod task;

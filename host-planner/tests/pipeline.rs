@@ -116,6 +116,7 @@ fn run(dir: &Path, camera_file: &Path, robot_file: &Path, boxes: &Path, out: &Pa
         out,
         ground_truth: Some(&truth),
         annotate_video: annotate,
+        record_mcap: annotate,
         requested_speed_m_s: None,
         goal_tolerance_m: 0.05,
         plan_id: 7,

@@ -60,6 +60,7 @@ fn run(case: &Path, detections: DetectionSource) -> ExtractOutcome {
         out: &out,
         ground_truth: Some(&truth),
         annotate_video: false,
+        record_mcap: false,
         requested_speed_m_s: None,
         goal_tolerance_m: 0.05,
         plan_id: 1,

@@ -174,6 +174,9 @@ pub struct ExtractionArgs {
     /// Do not write annotated.mp4.
     #[arg(long)]
     pub no_video: bool,
+    /// Do not write run.mcap (the run as an MCAP recording for Foxglove, Rerun and ROS 2 tools).
+    #[arg(long)]
+    pub no_mcap: bool,
     /// Print one JSON object with the outcome on stdout.
     #[arg(long)]
     pub json: bool,
@@ -187,6 +190,7 @@ impl ExtractionArgs {
             trajectory: host_planner::trajectory::TrajectoryConfig { method: self.method.into(), max_gap_frames: self.max_gap_frames, ..Default::default() },
             camera_motion: host_planner::camera_motion::CameraMotionConfig::default(),
             annotate_video: !self.no_video,
+            record_mcap: !self.no_mcap,
             speed_m_s: self.speed_m_s,
             goal_tolerance_m: self.goal_tolerance_m,
             plan_id: (created_unix_ms / 1000) as u32,

@@ -103,6 +103,7 @@ pub fn run(a: &ExtractArgs) -> ExitCode {
         out: &a.out,
         ground_truth: a.ground_truth.as_deref(),
         annotate_video: !e.no_video,
+        record_mcap: !e.no_mcap,
         requested_speed_m_s: e.speed_m_s,
         goal_tolerance_m: e.goal_tolerance_m,
         plan_id: (created_unix_ms / 1000) as u32,

@@ -51,6 +51,8 @@ pub struct ExtractRequest<'a> {
     pub ground_truth: Option<&'a Path>,
     /// Write `annotated.mp4` (needs ffmpeg).
     pub annotate_video: bool,
+    /// Write `run.mcap` ([`crate::record`]).
+    pub record_mcap: bool,
     /// A speed cap from the task, m/s.
     pub requested_speed_m_s: Option<f64>,
     /// Goal tolerance, m.
@@ -165,6 +167,14 @@ pub fn extract(mut req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineEr
     let rejected = !verification.passed;
     let truth = inputs.truth.as_ref().and_then(|tr| compare_with_truth(&found.trajectory.points, tr));
     let staged = write_outputs(&mut req, &inputs, &mut seen, &found, &routed, rejected, &mut timer)?;
+    let recording = if req.record_mcap {
+        let t = timer.start();
+        let r = record_run(&req, &inputs, &seen, &found, &routed, &staged.staging.path(RUN_MCAP))?;
+        timer.add("mcap", t);
+        Some(r)
+    } else {
+        None
+    };
     // report.json and the plan, last.
     let mut timings: Vec<(String, f64)> = req.dreamed.as_ref().map(|d| d.timings().to_vec()).unwrap_or_default();
     let upstream_s: f64 = timings.iter().map(|(_, s)| s).sum();
@@ -172,6 +182,10 @@ pub fn extract(mut req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineEr
     let total_s = started.elapsed().as_secs_f64() + upstream_s;
     let mut report = build_report(&req, &inputs, &seen, &found, &routed, truth, &staged, &timings, total_s);
     report.verification = Some(verification.clone());
+    report.recording = recording.map(|mut r| {
+        r.path = req.out.join(RUN_MCAP);
+        r
+    });
     let Staged { staging, .. } = staged;
     write_bytes(&staging.path("report.json"), report.to_json()?.as_bytes())?;
     let mut plan_file = PlanFile::from_plan(&routed.plan);
@@ -261,7 +275,51 @@ fn build_report(
         task: dreamed.as_ref().map(|d| d.task.clone()),
         dream: dreamed.map(|d| d.dream),
         execution: None,
+        recording: None,
         verification: None,
         candidates: Vec::new(),
     }
+}
+
+/// The run recording's file name.
+pub const RUN_MCAP: &str = "run.mcap";
+
+/// Writes the run as `run.mcap` at `path` ([`crate::record`]).
+fn record_run(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: &Located, routed: &super::route::Routed, path: &std::path::Path) -> Result<crate::record::Recorded, PipelineError> {
+    use crate::record::{write_run, FrameRecord, RunRecord};
+    let frames: Vec<FrameRecord> = found
+        .trajectory
+        .points
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| {
+            let pose = seen.poses.get(i)?;
+            let bbox_px = found.observations.get(i).and_then(|o| o.bbox).map(|b| [b.u_min_px, b.v_min_px, b.u_max_px, b.v_max_px]);
+            Some(FrameRecord { t_s: p.t_s, camera_from_plan: pose.camera_from_plan, robot: (p.x_m, p.y_m, p.yaw_rad), measured_xy_m: p.measured_xy_m, bbox_px })
+        })
+        .collect();
+    let plan = &routed.plan;
+    let mut points: Vec<(f64, f64)> = vec![(f64::from(plan.start.x_mm) / 1000.0, f64::from(plan.start.y_mm) / 1000.0)];
+    points.extend(plan.waypoints.iter().map(|w| (f64::from(w.x_mm) / 1000.0, f64::from(w.y_mm) / 1000.0)));
+    let mut headed: Vec<(f64, f64, f64)> = Vec::with_capacity(points.len());
+    let mut yaw = f64::from(plan.start.yaw_mrad) / 1000.0;
+    for (k, &(x, y)) in points.iter().enumerate() {
+        if k > 0 {
+            let (px, py) = points[k - 1];
+            if (x - px).hypot(y - py) > 1e-6 {
+                yaw = (y - py).atan2(x - px);
+            }
+        }
+        headed.push((x, y, yaw));
+    }
+    let start_unix_ns = req.created_unix_ms.saturating_mul(1_000_000);
+    let run = RunRecord {
+        video: req.video,
+        camera: &inputs.camera,
+        scene_image: req.dreamed.as_ref().map(|d| d.scene_image.as_path()),
+        frames: &frames,
+        plan: &headed,
+        start_unix_ns,
+    };
+    write_run(path, &run).map_err(|e| PipelineError::Report(crate::report::ReportError::Io { path: path.to_path_buf(), message: e.to_string() }))
 }

@@ -45,6 +45,8 @@ pub struct ExtractSettings {
     pub camera_motion: CameraMotionConfig,
     /// Write `annotated.mp4`.
     pub annotate_video: bool,
+    /// Write `run.mcap` ([`crate::record`]).
+    pub record_mcap: bool,
     /// The user's speed cap, m/s (before the task's; the robot's limit caps both).
     pub speed_m_s: Option<f64>,
     /// Goal tolerance, m.
@@ -447,6 +449,7 @@ fn extract_candidate(req: &mut PlanRequest<'_>, task: &crate::refine::RefinedTas
         out,
         ground_truth: ground_truth.as_deref(),
         annotate_video: s.annotate_video,
+        record_mcap: s.record_mcap,
         requested_speed_m_s,
         goal_tolerance_m: s.goal_tolerance_m,
         plan_id: s.plan_id,

@@ -72,6 +72,9 @@ pub struct Report {
     /// Every dream candidate of `plan --dreams N` (N > 1, or the run of one) and its verdict.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub candidates: Vec<super::from_scene::Candidate>,
+    /// `run.mcap`, when written ([`crate::record`]): its size, messages and topics.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<crate::record::Recorded>,
 }
 
 /// `inputs`: the files and choices of the run.

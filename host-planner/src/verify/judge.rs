@@ -110,7 +110,7 @@ pub fn contact_sheet(video: &Path) -> Result<RgbImage, JudgeError> {
     for (slot, &i) in picks.iter().enumerate() {
         let f = &frames[i];
         let Some(img) = RgbImage::from_raw(f.width, f.height, f.data.clone()) else { return Err(bad(format!("frame {i} has a wrong size"))) };
-        let tile = image::imageops::resize(&img, TILE_WIDTH_PX, tile_h, image::imageops::FilterType::Triangle);
+        let tile = image::DynamicImage::ImageRgb8(img).resize_exact(TILE_WIDTH_PX, tile_h, image::imageops::FilterType::Triangle).into_rgb8();
         let (col, row) = ((slot % SHEET_COLUMNS) as u32, (slot / SHEET_COLUMNS) as u32);
         image::imageops::replace(&mut sheet, &tile, i64::from(col * TILE_WIDTH_PX), i64::from(row * tile_h));
     }

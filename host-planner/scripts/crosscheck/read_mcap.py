@@ -1,0 +1,57 @@
+"""Reads a DreamToNav run.mcap with the independent readers (the `mcap` package and
+`mcap-ros2-support`'s decoder) and checks it against plan.json.
+
+    python3 read_mcap.py RUN.mcap PLAN.json
+
+Prints one JSON object: messages per topic, the schema names, and the largest distance between
+the /dreamtonav/plan Path and plan.json's start and waypoints (m). Exits 1 on any failure (a
+schema that does not resolve, a message that does not decode, a missing topic).
+"""
+import json
+import sys
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+EXPECTED = {
+    "/dreamtonav/dream/compressed", "/dreamtonav/camera_info", "/tf", "/dreamtonav/robot/measured",
+    "/dreamtonav/trajectory", "/dreamtonav/plan", "/dreamtonav/detections",
+}
+
+
+def main():
+    mcap_path, plan_path = sys.argv[1], sys.argv[2]
+    counts, schemas = {}, {}
+    plan_msg = None
+    first_image = None
+    with open(mcap_path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        for schema, channel, message in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            schemas[channel.topic] = schema.name
+            if channel.message_encoding == "cdr":
+                decoded = DecoderFactory().decoder_for("cdr", schema)(message.data)
+                if channel.topic == "/dreamtonav/plan":
+                    plan_msg = decoded
+                if channel.topic == "/dreamtonav/dream/compressed" and first_image is None:
+                    first_image = (decoded.format, bytes(decoded.data[:3]))
+            else:
+                json.loads(message.data)
+    missing = sorted(EXPECTED - set(counts))
+    plan = json.load(open(plan_path))
+    want = [(plan["start"]["x_m"], plan["start"]["y_m"])] + [(w["x_m"], w["y_m"]) for w in plan["waypoints"]]
+    got = [(p.pose.position.x, p.pose.position.y) for p in plan_msg.poses] if plan_msg else []
+    worst = max((abs(a[0] - b[0]) + abs(a[1] - b[1]) for a, b in zip(want, got)), default=float("inf"))
+    out = {
+        "counts": counts, "schemas": schemas, "missing": missing, "plan_points": [len(want), len(got)],
+        "plan_max_error_m": worst, "first_image": [first_image[0], first_image[1].hex()] if first_image else None,
+        "summary_channels": len(summary.channels) if summary else 0,
+    }
+    print(json.dumps(out))
+    ok = not missing and len(want) == len(got) and worst <= 0.001 and first_image and first_image[1] == b"\xff\xd8\xff"
+    sys.exit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    main()

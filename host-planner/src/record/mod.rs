@@ -1,0 +1,268 @@
+//! `run.mcap`: a planning run as an MCAP file that Foxglove, Rerun and the ROS 2 tools open.
+//!
+//! In: what the extraction measured ([`RunRecord`]: the dream video, its frames' camera poses,
+//! the robot's boxes and measured and smoothed positions, the plan, the intrinsics; plan frame,
+//! m, s, rad) and a start time. Out: the file, and what it holds ([`Recorded`]).
+//!
+//! Channels (ROS 2 messages, `ros2msg` schemas, CDR; [`ros2`]), stamped with the dream's time
+//! from `start_unix_ns`:
+//!
+//! | topic | type | what |
+//! |---|---|---|
+//! | `/dreamtonav/scene/compressed` | `sensor_msgs/msg/CompressedImage` | the scene photo (when planning from one), at t = 0 |
+//! | `/dreamtonav/dream/compressed` | `sensor_msgs/msg/CompressedImage` | every frame of the video, JPEG, at most 640 px wide |
+//! | `/dreamtonav/camera_info` | `sensor_msgs/msg/CameraInfo` | the intrinsics of those frames, once per frame |
+//! | `/tf` | `tf2_msgs/msg/TFMessage` | per frame `plan` → `camera_optical` (the camera-motion fit) and `plan` → `base_link` (the smoothed robot pose) |
+//! | `/dreamtonav/robot/measured` | `geometry_msgs/msg/PointStamped` | the raw ground measurement of each frame that has one |
+//! | `/dreamtonav/trajectory` | `nav_msgs/msg/Path` | the smoothed trajectory, once at the end |
+//! | `/dreamtonav/plan` | `nav_msgs/msg/Path` | the plan (start and waypoints as sent), once at the end |
+//! | `/dreamtonav/detections` | `foxglove.ImageAnnotations` (JSON) | the robot's box in each frame, on the dream images |
+//!
+//! Frames: `plan` is the plan frame (README, "Frames and units": the ground under the first
+//! camera, x forward, y left, z up — a REP-103 frame), `camera_optical` the camera in the
+//! OpenCV/ROS optical convention (x right, y down, z forward), `base_link` the robot's body-box
+//! centre on the ground. Chunked and indexed (the `mcap` crate's defaults, uncompressed: the
+//! images are JPEG already), with a summary written at the end.
+
+pub mod ros2;
+
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use mcap::records::MessageHeader;
+use nalgebra::{Isometry3, UnitQuaternion};
+use serde_json::json;
+
+use crate::geometry::camera::Camera;
+use ros2::{CameraInfo, CompressedImage, Header, Point, PointStamped, Pose, PoseStamped, Quaternion, RegionOfInterest, TfMessage, Time, Transform, TransformStamped, Vector3};
+
+/// The widest dream frame stored, px (wider ones are scaled down; the camera info says so).
+pub const MAX_IMAGE_WIDTH_PX: u32 = 640;
+/// JPEG quality of the stored frames.
+pub const JPEG_QUALITY: u8 = 80;
+
+/// One frame's measurements.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRecord {
+    /// Time since the video's start, s.
+    pub t_s: f64,
+    /// The plan frame → this frame's camera.
+    pub camera_from_plan: Isometry3<f64>,
+    /// The smoothed robot pose (x m, y m, yaw rad).
+    pub robot: (f64, f64, f64),
+    /// The raw ground measurement, m.
+    pub measured_xy_m: Option<(f64, f64)>,
+    /// The robot's box, px `[u0, v0, u1, v1]` of the full-size frame.
+    pub bbox_px: Option<[f64; 4]>,
+}
+
+/// What a run recording is made of.
+pub struct RunRecord<'a> {
+    /// The video (the dream), decoded again for the images.
+    pub video: &'a Path,
+    /// The camera of its frames.
+    pub camera: &'a Camera,
+    /// The scene photo, when planning from one.
+    pub scene_image: Option<&'a Path>,
+    /// Per frame, in order.
+    pub frames: &'a [FrameRecord],
+    /// The plan's start and waypoints, m (plan frame), with headings, rad.
+    pub plan: &'a [(f64, f64, f64)],
+    /// The recording's time origin, ns since the Unix epoch.
+    pub start_unix_ns: u64,
+}
+
+/// What was written.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Recorded {
+    /// The file.
+    pub path: PathBuf,
+    /// Its size, bytes.
+    pub bytes: u64,
+    /// Messages written.
+    pub messages: u64,
+    /// Channels.
+    pub topics: Vec<String>,
+}
+
+/// Why the recording could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The file could not be written.
+    #[error("{path}: {message}", path = path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// A message could not be encoded.
+    #[error(transparent)]
+    Encode(#[from] ros2::EncodeError),
+}
+
+const PLAN_FRAME: &str = "plan";
+const CAMERA_FRAME: &str = "camera_optical";
+const ROBOT_FRAME: &str = "base_link";
+
+struct Out {
+    w: mcap::Writer<BufWriter<std::fs::File>>,
+    path: PathBuf,
+    channels: BTreeMap<&'static str, u16>,
+    sequence: u32,
+    messages: u64,
+}
+
+impl Out {
+    fn err(&self, e: impl std::fmt::Display) -> RecordError {
+        RecordError::Io { path: self.path.clone(), message: e.to_string() }
+    }
+
+    fn channel(&mut self, topic: &'static str, type_name: &str, encoding: &str, schema: &str, message_encoding: &str) -> Result<(), RecordError> {
+        let schema_id = self.w.add_schema(type_name, encoding, schema.as_bytes()).map_err(|e| self.err(e))?;
+        let id = self.w.add_channel(schema_id, topic, message_encoding, &BTreeMap::new()).map_err(|e| self.err(e))?;
+        self.channels.insert(topic, id);
+        Ok(())
+    }
+
+    fn ros2(&mut self, topic: &'static str, type_name: &str) -> Result<(), RecordError> {
+        let schema = ros2::schema_text(type_name).ok_or_else(|| self.err(format!("no schema for {type_name}")))?;
+        self.channel(topic, type_name, "ros2msg", &schema, "cdr")
+    }
+
+    fn write(&mut self, topic: &'static str, time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
+        let Some(&channel_id) = self.channels.get(topic) else { return Err(self.err(format!("no channel {topic}"))) };
+        self.sequence += 1;
+        let header = MessageHeader { channel_id, sequence: self.sequence, log_time: time_ns, publish_time: time_ns };
+        self.w.write_to_known_channel(&header, data).map_err(|e| self.err(e))?;
+        self.messages += 1;
+        Ok(())
+    }
+}
+
+fn header(ns: u64, frame: &str) -> Header {
+    Header { stamp: Time::from_ns(ns), frame_id: frame.to_string() }
+}
+
+fn transform(parent_from_child: &Isometry3<f64>, ns: u64, parent: &str, child: &str) -> TransformStamped {
+    let t = parent_from_child.translation.vector;
+    let q: UnitQuaternion<f64> = parent_from_child.rotation;
+    TransformStamped {
+        header: header(ns, parent),
+        child_frame_id: child.to_string(),
+        transform: Transform { translation: Vector3 { x: t.x, y: t.y, z: t.z }, rotation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } },
+    }
+}
+
+fn path_msg(points: &[(f64, f64, f64)], ns: u64) -> ros2::Path {
+    ros2::Path {
+        header: header(ns, PLAN_FRAME),
+        poses: points
+            .iter()
+            .map(|&(x, y, yaw)| PoseStamped { header: header(ns, PLAN_FRAME), pose: Pose { position: Point { x, y, z: 0.0 }, orientation: Quaternion::from_yaw(yaw) } })
+            .collect(),
+    }
+}
+
+fn jpeg(img: &image::RgbImage) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, JPEG_QUALITY)
+        .encode(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
+        .map_err(|e| e.to_string())?;
+    Ok(out)
+}
+
+/// Writes `run.mcap` at `path` (see the module doc). Over 120 lines: one pass that writes each
+/// channel in turn from the same per-frame records; split when it next grows.
+pub fn write_run(path: &Path, run: &RunRecord<'_>) -> Result<Recorded, RecordError> {
+    let io = |e: std::io::Error| RecordError::Io { path: path.to_path_buf(), message: e.to_string() };
+    let file = std::fs::File::create(path).map_err(io)?;
+    let w = mcap::WriteOptions::new().compression(None).profile("ros2").create(BufWriter::new(file)).map_err(|e| RecordError::Io { path: path.to_path_buf(), message: e.to_string() })?;
+    let mut out = Out { w, path: path.to_path_buf(), channels: BTreeMap::new(), sequence: 0, messages: 0 };
+    let topics: [(&'static str, &str); 7] = [
+        ("/dreamtonav/scene/compressed", "sensor_msgs/msg/CompressedImage"),
+        ("/dreamtonav/dream/compressed", "sensor_msgs/msg/CompressedImage"),
+        ("/dreamtonav/camera_info", "sensor_msgs/msg/CameraInfo"),
+        ("/tf", "tf2_msgs/msg/TFMessage"),
+        ("/dreamtonav/robot/measured", "geometry_msgs/msg/PointStamped"),
+        ("/dreamtonav/trajectory", "nav_msgs/msg/Path"),
+        ("/dreamtonav/plan", "nav_msgs/msg/Path"),
+    ];
+    for (topic, ty) in topics {
+        out.ros2(topic, ty)?;
+    }
+    let annotations_schema = json!({"type": "object", "title": "foxglove.ImageAnnotations", "properties": {"circles": {"type": "array"}, "points": {"type": "array"}, "texts": {"type": "array"}}});
+    out.channel("/dreamtonav/detections", "foxglove.ImageAnnotations", "jsonschema", &annotations_schema.to_string(), "json")?;
+    let t0 = run.start_unix_ns;
+    let at = |t_s: f64| t0.saturating_add((t_s.max(0.0) * 1e9).round() as u64);
+
+    if let Some(scene) = run.scene_image {
+        let bytes = std::fs::read(scene).map_err(|e| RecordError::Io { path: scene.to_path_buf(), message: e.to_string() })?;
+        let format = if bytes.starts_with(&[0x89, b'P', b'N', b'G']) { "png" } else { "jpeg" };
+        let msg = CompressedImage { header: header(t0, CAMERA_FRAME), format: format.into(), data: bytes };
+        out.write("/dreamtonav/scene/compressed", t0, &ros2::encode(&msg)?)?;
+    }
+    // The frames' images, scaled to at most MAX_IMAGE_WIDTH_PX wide.
+    let (w, h) = (run.camera.width_px, run.camera.height_px);
+    let scale = if w > MAX_IMAGE_WIDTH_PX { f64::from(MAX_IMAGE_WIDTH_PX) / f64::from(w) } else { 1.0 };
+    let (sw, sh) = (((f64::from(w) * scale).round() as u32).max(1), ((f64::from(h) * scale).round() as u32).max(1));
+    let c = run.camera;
+    let (fx, fy, cx, cy) = (c.fx * scale, c.fy * scale, c.cx * scale, c.cy * scale);
+    let info = |ns: u64| CameraInfo {
+        header: header(ns, CAMERA_FRAME),
+        height: sh,
+        width: sw,
+        distortion_model: "plumb_bob".into(),
+        d: vec![0.0; 5],
+        k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        binning_x: 0,
+        binning_y: 0,
+        roi: RegionOfInterest::default(),
+    };
+    let reader = crate::video::open(run.video).map_err(|e| RecordError::Io { path: run.video.to_path_buf(), message: e.to_string() })?;
+    for (i, frame) in reader.enumerate() {
+        let frame = frame.map_err(|e| RecordError::Io { path: run.video.to_path_buf(), message: e.to_string() })?;
+        let Some(rec) = run.frames.get(i) else { break };
+        let ns = at(rec.t_s);
+        let Some(img) = image::RgbImage::from_raw(frame.width, frame.height, frame.data) else { continue };
+        // (DynamicImage's box-filter thumbnail is compiled in the image crate, optimised in every profile.)
+        let img = if scale < 1.0 { image::DynamicImage::ImageRgb8(img).thumbnail_exact(sw, sh).into_rgb8() } else { img };
+        let data = jpeg(&img).map_err(|e| RecordError::Io { path: run.video.to_path_buf(), message: format!("frame {i}: {e}") })?;
+        out.write("/dreamtonav/dream/compressed", ns, &ros2::encode(&CompressedImage { header: header(ns, CAMERA_FRAME), format: "jpeg".into(), data })?)?;
+        out.write("/dreamtonav/camera_info", ns, &ros2::encode(&info(ns))?)?;
+        if let Some(b) = rec.bbox_px {
+            let p = |u: f64, v: f64| json!({"x": u * scale, "y": v * scale});
+            let ann = json!({"circles": [], "texts": [], "points": [{
+                "timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000},
+                "type": 2,
+                "points": [p(b[0], b[1]), p(b[2], b[1]), p(b[2], b[3]), p(b[0], b[3])],
+                "outline_color": {"r": 1.0, "g": 0.55, "b": 0.0, "a": 1.0},
+                "outline_colors": [], "fill_color": {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.0},
+                "thickness": 2.0
+            }]});
+            out.write("/dreamtonav/detections", ns, ann.to_string().as_bytes())?;
+        }
+    }
+    for rec in run.frames {
+        let ns = at(rec.t_s);
+        let plan_from_camera = rec.camera_from_plan.inverse();
+        let (x, y, yaw) = rec.robot;
+        let plan_from_robot = Isometry3::new(nalgebra::Vector3::new(x, y, 0.0), nalgebra::Vector3::new(0.0, 0.0, yaw));
+        let tf = TfMessage { transforms: vec![transform(&plan_from_camera, ns, PLAN_FRAME, CAMERA_FRAME), transform(&plan_from_robot, ns, PLAN_FRAME, ROBOT_FRAME)] };
+        out.write("/tf", ns, &ros2::encode(&tf)?)?;
+        if let Some((mx, my)) = rec.measured_xy_m {
+            out.write("/dreamtonav/robot/measured", ns, &ros2::encode(&PointStamped { header: header(ns, PLAN_FRAME), point: Point { x: mx, y: my, z: 0.0 } })?)?;
+        }
+    }
+    let end = run.frames.last().map_or(t0, |f| at(f.t_s));
+    let smoothed: Vec<(f64, f64, f64)> = run.frames.iter().map(|f| f.robot).collect();
+    out.write("/dreamtonav/trajectory", end, &ros2::encode(&path_msg(&smoothed, end))?)?;
+    out.write("/dreamtonav/plan", end, &ros2::encode(&path_msg(run.plan, end))?)?;
+    out.w.finish().map_err(|e| RecordError::Io { path: path.to_path_buf(), message: e.to_string() })?;
+    drop(out.w);
+    let bytes = std::fs::metadata(path).map_err(io)?.len();
+    Ok(Recorded { path: path.to_path_buf(), bytes, messages: out.messages, topics: out.channels.keys().map(|t| t.to_string()).collect() })
+}

@@ -1,0 +1,59 @@
+//! `run.mcap` read back by independent implementations: the Python `mcap` reader and
+//! `mcap-ros2-support`'s CDR decoder (`scripts/crosscheck/read_mcap.py`) resolve every schema,
+//! decode every message, and find the plan's Path equal to plan.json within 1 mm.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod python_common;
+
+use std::path::Path;
+use std::process::Command;
+
+#[test]
+fn run_mcap_decodes_with_the_python_readers_and_holds_the_plan() {
+    let Some(py) = python_common::python_with("mcap, mcap_ros2") else { return };
+    if host_planner::detect::runtime::find_onnxruntime(None).is_err() || Command::new("ffmpeg").arg("-version").output().is_err() {
+        println!("SKIPPED: ONNX Runtime or ffmpeg is missing");
+        return;
+    }
+    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join("ugv-red-blue");
+    let out = std::env::temp_dir().join(format!("dtn-run-mcap-{}", std::process::id()));
+    let o = Command::new(env!("CARGO_BIN_EXE_dreamtonav"))
+        .args(["plan", "--no-video", "--no-cache", "--prompt", "drive to the blue box", "--image"])
+        .arg(d.join("scene.png"))
+        .arg("--robot")
+        .arg(d.join("robot.toml"))
+        .arg("--camera")
+        .arg(d.join("camera.toml"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let rec = &report["recording"];
+    let mcap_s = report["timings_s"]["stages"].as_array().unwrap().iter().find(|s| s["stage"] == "mcap").map(|s| s["seconds"].as_f64().unwrap());
+    println!("MCAP-FIGURE {} bytes, {} messages, written in {mcap_s:?} s of {} s (debug build)", rec["bytes"], rec["messages"], report["timings_s"]["total"]);
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/crosscheck/read_mcap.py");
+    let r = Command::new(py).arg(script).arg(out.join("run.mcap")).arg(out.join("plan.json")).output().unwrap();
+    let text = String::from_utf8_lossy(&r.stdout);
+    println!("{text}");
+    assert!(r.status.success(), "the Python readers refused run.mcap: {text} {}", String::from_utf8_lossy(&r.stderr));
+    let v: serde_json::Value = serde_json::from_str(text.trim()).unwrap();
+    assert_eq!(v["counts"]["/dreamtonav/dream/compressed"], report["video"]["frames"]);
+    // --no-mcap leaves it out.
+    let out2 = out.join("no-mcap");
+    let o = Command::new(env!("CARGO_BIN_EXE_dreamtonav"))
+        .args(["extract", "--no-video", "--no-mcap", "--video"])
+        .arg(out.join("dream").join("dream.mp4"))
+        .arg("--robot")
+        .arg(d.join("robot.toml"))
+        .arg("--camera")
+        .arg(d.join("camera.toml"))
+        .arg("--out")
+        .arg(&out2)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out2.join("plan.json").is_file() && !out2.join("run.mcap").exists());
+    let _ = std::fs::remove_dir_all(&out);
+}
