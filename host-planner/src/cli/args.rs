@@ -110,6 +110,11 @@ pub struct DetectorArgs {
     /// default for such a model is the smallest stride-aligned rectangle: same pixels, less work).
     #[arg(long)]
     pub square_input: bool,
+    /// Search every whole frame at the model's size instead of tracking the robot in a crop
+    /// around its predicted box (the default: whole frames only until the robot is found, when
+    /// the crop misses, and where a crop would be no sharper).
+    #[arg(long)]
+    pub whole_frame: bool,
     /// Take the robot's boxes from a CSV (`frame,x0,y0,x1,y1[,class[,score]]`, pixels) instead of
     /// running the detector.
     #[arg(long, value_name = "CSV")]
@@ -124,6 +129,9 @@ impl DetectorArgs {
         cfg.openvino = self.runtime.openvino.clone();
         cfg.execution_provider = ExecutionProvider::parse(&self.runtime.provider)?;
         cfg.square_input = self.square_input;
+        if self.whole_frame {
+            cfg.crop = None;
+        }
         Ok(cfg)
     }
 }

@@ -10,7 +10,7 @@ use ort::value::TensorRef;
 
 use super::decode::{decode_nms, decode_raw, Candidate, OutputLayout};
 use super::openvino::OpenVinoEngine;
-use super::{runtime, Detection, DetectError, DetectorConfig, ExecutionProvider, Letterbox};
+use super::{runtime, BoxXyxy, Detection, DetectError, DetectorConfig, ExecutionProvider, Letterbox};
 use crate::video::Frame;
 
 /// Wall-clock time of the three stages of the last [`Detector::detect`] call.
@@ -41,6 +41,8 @@ pub struct Detector {
     /// OpenVINO's output, copied out of its tensor.
     output: Vec<f32>,
     last_times: StageTimes,
+    /// The last crop's RGB bytes (reused).
+    crop: Vec<u8>,
 }
 
 /// What runs the network.
@@ -112,6 +114,7 @@ impl Detector {
             input: vec![0.0; 3 * input_w as usize * input_h as usize],
             output: Vec::new(),
             last_times: StageTimes::default(),
+            crop: Vec::new(),
         }
     }
 
@@ -159,12 +162,62 @@ impl Detector {
 
     /// Detect objects in raw RGB8 bytes of `width` x `height`.
     pub fn detect_rgb(&mut self, index: u64, width: u32, height: u32, rgb: &[u8]) -> Result<Vec<Detection>, DetectError> {
-        let t0 = Instant::now();
-        let expected = width as usize * height as usize * 3;
-        if rgb.len() != expected || width == 0 || height == 0 {
-            return Err(DetectError::BadFrame { frame: index, width, height, expected, found: rgb.len() });
-        }
+        check_frame(index, width, height, rgb)?;
         let lb = self.letterbox_for(width, height);
+        self.run(lb, rgb)
+    }
+
+    /// Whether [`Detector::detect_region`] can run other input sizes than the model's own
+    /// (a model with dynamic sizes, not forced to its square).
+    pub fn accepts_any_size(&self) -> bool {
+        self.dynamic_size && !self.config.square_input
+    }
+
+    /// Input pixels per frame pixel of the whole-frame pass on a `frame_w` x `frame_h` frame.
+    pub fn whole_frame_scale(&self, frame_w: u32, frame_h: u32) -> f32 {
+        self.letterbox_for(frame_w, frame_h).scale
+    }
+
+    /// Detect objects in `region` of `frame` (the whole frame for `None`), letterboxed into a
+    /// `input_px` x `input_px` input (the stride-aligned rectangle of that size, as
+    /// [`Letterbox::min_rect`]) where the model takes any size, else into the model's own size;
+    /// boxes in **frame** pixels, clipped to the region.
+    pub fn detect_region(&mut self, frame: &Frame, region: Option<super::crop::Region>, input_px: Option<u32>) -> Result<Vec<Detection>, DetectError> {
+        check_frame(frame.index, frame.width, frame.height, &frame.data)?;
+        let full = super::crop::Region { x: 0, y: 0, width: frame.width, height: frame.height };
+        let r = region.unwrap_or(full);
+        if r.width == 0 || r.height == 0 || r.x + r.width > frame.width || r.y + r.height > frame.height {
+            return Err(DetectError::BadFrame { frame: frame.index, width: r.width, height: r.height, expected: 0, found: frame.data.len() });
+        }
+        let lb = match input_px {
+            Some(s) if self.accepts_any_size() => Letterbox::min_rect(r.width, r.height, s, s, self.stride),
+            _ => self.letterbox_for(r.width, r.height),
+        };
+        if r == full {
+            return self.run(lb, &frame.data);
+        }
+        let row = frame.width as usize * 3;
+        let mut crop = std::mem::take(&mut self.crop);
+        crop.clear();
+        for y in r.y as usize..(r.y + r.height) as usize {
+            let start = y * row + r.x as usize * 3;
+            crop.extend_from_slice(&frame.data[start..start + r.width as usize * 3]);
+        }
+        let dets = self.run(lb, &crop);
+        self.crop = crop;
+        let (dx, dy) = (r.x as f32, r.y as f32);
+        Ok(dets?
+            .into_iter()
+            .map(|mut d| {
+                d.bbox = BoxXyxy { x0: d.bbox.x0 + dx, y0: d.bbox.y0 + dy, x1: d.bbox.x1 + dx, y1: d.bbox.y1 + dy };
+                d
+            })
+            .collect())
+    }
+
+    /// Letterbox `rgb` (the letterbox's frame size) as `lb`, run, decode.
+    fn run(&mut self, lb: Letterbox, rgb: &[u8]) -> Result<Vec<Detection>, DetectError> {
+        let t0 = Instant::now();
         self.input.resize(lb.tensor_len(), 0.0);
         lb.fill_tensor(rgb, &mut self.input);
         let t1 = Instant::now();
@@ -185,6 +238,14 @@ impl Detector {
         self.last_times = StageTimes { preprocess: t1 - t0, inference: t2 - t1, postprocess: t2.elapsed() };
         Ok(dets)
     }
+}
+
+fn check_frame(index: u64, width: u32, height: u32, rgb: &[u8]) -> Result<(), DetectError> {
+    let expected = width as usize * height as usize * 3;
+    if rgb.len() != expected || width == 0 || height == 0 {
+        return Err(DetectError::BadFrame { frame: index, width, height, expected, found: rgb.len() });
+    }
+    Ok(())
 }
 
 /// The network's first output (shape `dims`) to detections in frame pixels, best first.

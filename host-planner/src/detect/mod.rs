@@ -38,6 +38,7 @@ mod letterbox;
 mod names;
 pub mod openvino;
 pub mod runtime;
+pub mod crop;
 pub mod track;
 
 use std::path::PathBuf;
@@ -200,10 +201,15 @@ pub struct DetectorConfig {
     /// fixed-size export would) instead of the smallest stride-aligned rectangle. Off by default:
     /// the rectangle sees the same pixels for less work.
     pub square_input: bool,
+    /// Detect, then track ([`crop`]): after a confident detection, search a crop around the
+    /// predicted box at a higher resolution. `None` searches every whole frame at the model's
+    /// size (the path before crop tracking). Used by the extraction pipeline, not by
+    /// [`Detector::detect`].
+    pub crop: Option<crop::CropConfig>,
 }
 
 impl DetectorConfig {
-    /// Defaults for `model`: CPU, confidence 0.25, IoU 0.45, 300 detections.
+    /// Defaults for `model`: CPU, confidence 0.25, IoU 0.45, 300 detections, crop tracking on.
     pub fn new(model: impl Into<PathBuf>) -> Self {
         Self {
             model: model.into(),
@@ -216,6 +222,7 @@ impl DetectorConfig {
             intra_threads: None,
             class_names: None,
             square_input: false,
+            crop: Some(crop::CropConfig::default()),
         }
     }
 

@@ -53,7 +53,9 @@ pub fn check(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: 
                 yaw_rad: p.yaw_rad,
                 measured_xy_m: p.measured_xy_m,
                 detected,
-                measured: p.flag == crate::trajectory::PointFlag::Measured,
+                // A box the tracker bridged is measured with a wider σ but was not seen: the
+                // dream check's gaps count it as missing.
+                measured: p.flag == crate::trajectory::PointFlag::Measured && detected,
                 fit_rms_px: p.fit_rms_px,
                 size_ratio,
                 camera_held,

@@ -214,7 +214,7 @@ fn build_report(
         video: VideoSummary { width: inputs.info.width, height: inputs.info.height, fps: inputs.fps(), frames: n },
         timings_s: Timings { stages: timings.iter().map(|(k, v)| StageTime { stage: k.clone(), seconds: *v }).collect(), total: total_s },
         peak_rss_bytes: peak_rss_bytes(),
-        detection: DetectionSummary { frames: n, detected: found.detected, bridged: found.bridged, detection_rate: found.detected as f64 / n as f64, classes: inputs.classes.clone() },
+        detection: DetectionSummary { frames: n, detected: found.detected, bridged: found.bridged, detection_rate: found.detected as f64 / n as f64, classes: inputs.classes.clone(), search: seen.crop },
         camera_motion: summarize(&seen.poses),
         trajectory: trajectory.stats,
         path: PathSummary {
@@ -233,7 +233,8 @@ fn build_report(
             .points
             .iter()
             .zip(&seen.poses)
-            .map(|(p, c)| {
+            .zip(&found.observations)
+            .map(|((p, c), o)| {
                 let cc = c.camera_position();
                 FrameRow {
                     frame: p.frame,
@@ -243,6 +244,7 @@ fn build_report(
                     yaw: p.yaw_rad,
                     sigma_m: p.sigma_m,
                     flag: p.flag,
+                    box_source: o.source,
                     measured: p.measured_xy_m,
                     fit_rms_px: p.fit_rms_px,
                     camera: FrameCamera { x: cc.x, y: cc.y, z: cc.z, status: c.status, inliers: c.inliers, reprojection_rms_px: c.reprojection_rms_px, keyframe: c.is_keyframe },

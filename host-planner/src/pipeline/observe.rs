@@ -1,6 +1,9 @@
 //! Stage 1 of the extraction, detect + camera motion: every frame of the video is decoded once,
 //! the robot's boxes come from the detector (or a box file), and the camera's pose comes from
-//! tracked ground features ([`crate::camera_motion`]), with the robot's boxes masked out.
+//! tracked ground features ([`crate::camera_motion`]), with the robot's boxes masked out. With
+//! the detector, a frame is searched where [`crate::detect::crop`] says: a crop around the
+//! robot's predicted box once it is tracked, the whole frame when the crop misses or there is no
+//! track.
 //!
 //! In: the checked inputs ([`Inputs::check`]: the video's size matches the camera file; the
 //! first frame's camera and plan frame; the robot's body box and detector classes; the ground
@@ -13,6 +16,7 @@ use std::collections::BTreeMap;
 use super::extract::{ExtractRequest, Timer};
 use super::{read_boxes_csv, read_truth_csv, resolve_model, to_bbox, DetectionSource, PipelineError};
 use crate::camera_motion::{CameraMotionEstimator, CameraPoseEstimate};
+use crate::detect::crop::{CropStats, CropTracker, Search};
 use crate::detect::track::classes_for_kind;
 use crate::detect::{Detection, Detector};
 use crate::geometry::camera::Camera;
@@ -78,20 +82,47 @@ pub struct Observed {
     pub poses: Vec<CameraPoseEstimate>,
     /// The first frame, RGB.
     pub first_rgb: Option<Vec<u8>>,
+    /// How the crop tracker searched the frames (`None`: whole frames only, or a box file).
+    pub crop: Option<CropStats>,
 }
 
 /// Where a frame's detections come from.
 enum Boxes {
-    Model(Box<Detector>),
+    /// The detector, with the crop tracker when [`crate::detect::DetectorConfig::crop`] asks for it.
+    Model(Box<Detector>, Option<CropTracker>),
     File(BTreeMap<usize, Vec<Detection>>),
 }
 
 impl Boxes {
     fn of_frame(&mut self, k: usize, frame: &video::Frame) -> Result<Vec<Detection>, PipelineError> {
         Ok(match self {
-            Self::Model(d) => d.detect(frame)?,
+            Self::Model(d, None) => d.detect(frame)?,
+            Self::Model(d, Some(tracker)) => {
+                let (w, h) = (frame.width, frame.height);
+                let search = tracker.next(k, w, h, d.whole_frame_scale(w, h), d.accepts_any_size());
+                let dets = match search {
+                    Search::Crop { region, input_px } => d.detect_region(frame, Some(region), Some(input_px))?,
+                    Search::Whole => d.detect(frame)?,
+                    Search::Acquire { input_px } => d.detect_region(frame, None, Some(input_px))?,
+                };
+                match tracker.update(k, search, dets, w, h) {
+                    Some(dets) => dets,
+                    // The crop missed: the whole frame.
+                    None => {
+                        let dets = d.detect(frame)?;
+                        tracker.update(k, Search::Whole, dets, w, h).unwrap_or_default()
+                    }
+                }
+            }
             Self::File(map) => map.get(&k).cloned().unwrap_or_default(),
         })
+    }
+
+    fn crop_stats(&self) -> Option<CropStats> {
+        match self {
+            Self::Model(_, Some(t)) => Some(t.stats),
+            _ => None,
+        }
     }
 }
 
@@ -109,7 +140,8 @@ pub fn observe(req: &mut ExtractRequest<'_>, inputs: &Inputs, timer: &mut Timer)
         DetectionSource::Model(cfg) => {
             let mut cfg = cfg.clone();
             cfg.model = resolve_model(&cfg.model);
-            Boxes::Model(Box::new(Detector::new(&cfg)?))
+            let tracker = cfg.crop.map(|c| CropTracker::new(c, inputs.classes.clone()));
+            Boxes::Model(Box::new(Detector::new(&cfg)?), tracker)
         }
         DetectionSource::BoxesFile(p) => Boxes::File(read_boxes_csv(p, inputs.classes.first().map_or("robot", |s| s.as_str()))?),
     };
@@ -117,7 +149,7 @@ pub fn observe(req: &mut ExtractRequest<'_>, inputs: &Inputs, timer: &mut Timer)
     let t = timer.start();
     let total = inputs.info.frame_count;
     let mut motion = CameraMotionEstimator::new(&inputs.camera, &inputs.first, req.camera_motion);
-    let mut seen = Observed { per_frame: Vec::new(), poses: Vec::new(), first_rgb: None };
+    let mut seen = Observed { per_frame: Vec::new(), poses: Vec::new(), first_rgb: None, crop: None };
     // The decoder was opened above; this is the estimator's set-up.
     timer.add("camera_motion", t);
     loop {
@@ -142,6 +174,7 @@ pub fn observe(req: &mut ExtractRequest<'_>, inputs: &Inputs, timer: &mut Timer)
         seen.poses.push(pose);
         (req.progress)("detect + camera motion", seen.per_frame.len() as u64, total);
     }
+    seen.crop = boxes.crop_stats();
     if seen.per_frame.is_empty() {
         return Err(PipelineError::EmptyVideo { video: req.video.to_path_buf() });
     }

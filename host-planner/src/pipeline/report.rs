@@ -139,6 +139,11 @@ pub struct DetectionSummary {
     pub detection_rate: f64,
     /// The detector classes that stand for the robot file's kind.
     pub classes: Vec<String>,
+    /// How the frames were searched (crops, whole frames) and how many boxes of the other
+    /// robot class were taken as the robot because they fitted its track; absent when every
+    /// whole frame was searched (`--whole-frame`) or the boxes came from a file.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub search: Option<crate::detect::crop::CropStats>,
 }
 
 /// `path`: the planned path.
@@ -200,6 +205,10 @@ pub struct FrameRow {
     pub sigma_m: f64,
     /// How the point was made.
     pub flag: PointFlag,
+    /// Where the frame's box came from: `detected`, `bridged` (interpolated by the tracker
+    /// across a short gap, not seen) or `missing`.
+    #[serde(rename = "box")]
+    pub box_source: crate::trajectory::BoxSource,
     /// The per-frame measurement, m.
     pub measured: Option<(f64, f64)>,
     /// The ground fit's RMS, px.

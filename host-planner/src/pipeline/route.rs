@@ -4,7 +4,9 @@
 //!
 //! In: the [`Trajectory`] (plan frame, m), the robot file's limits, the speed cap the request
 //! asks for (m/s), the camera's mount (the plan frame's definition sent with the plan). Out:
-//! [`Routed`] — the [`PlannedPath`] (m, s), the [`SpeedLimits`] used and the [`Plan`].
+//! [`Routed`] — the [`PlannedPath`] (m, s), the [`SpeedLimits`] used and the [`Plan`]. The
+//! plan's start yaw is the trajectory's [`crate::trajectory::Trajectory::start_heading`] where it
+//! has one, else the path's initial tangent.
 
 use shared_types::names::PlanId;
 use shared_types::planner_to_robot::Plan;
@@ -27,7 +29,12 @@ pub struct Routed {
 /// Runs stage 3 (see the module doc).
 pub fn route(req: &ExtractRequest<'_>, trajectory: &Trajectory) -> Result<Routed, PipelineError> {
     let limits = SpeedLimits::from_robot(req.robot, req.requested_speed_m_s);
-    let path = build_path(&trajectory.xy(), &limits, &PathSettings::default())?;
+    let mut path = build_path(&trajectory.xy(), &limits, &PathSettings::default())?;
+    // The robot's heading at the start, from its first motion and its still frames' fit
+    // ([`crate::trajectory::start_heading`]), rather than the smoothed path's first 10 cm.
+    if let Some(h) = trajectory.start_heading {
+        path.start_yaw_rad = h.yaw_rad;
+    }
     let meta = PlanMeta {
         plan_id: PlanId(req.plan_id),
         robot: req.robot.name.clone(),

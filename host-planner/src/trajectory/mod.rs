@@ -18,9 +18,18 @@
 //! that heading as a prior (it resolves the box's yaw ambiguity). Missing detections: runs of
 //! up to [`TrajectoryConfig::max_gap_frames`] frames are filled by the smoother and flagged;
 //! longer runs are a [`TrajectoryError::LongGap`] naming the frames.
+//!
+//! The start heading ([`start_heading`]) combines the direction of the first
+//! [`TrajectoryConfig::start_chord_m`] of motion with the first pass's fitted yaw over the
+//! frames where the robot still stands; it is the heading of those frames, their heading prior in
+//! the second pass, and [`Trajectory::start_heading`] (the plan's start yaw).
 
 // `!(x > limit)` is deliberate: it rejects NaN along with the out-of-range values.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+pub mod start_heading;
+
+pub use start_heading::StartHeading;
 
 use nalgebra::{Matrix2, Matrix4, Point3, Vector2, Vector4};
 
@@ -51,7 +60,8 @@ impl PoseMethod {
 }
 
 /// Where a frame's box came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum BoxSource {
     /// Detected in this frame.
     Detected,
@@ -109,6 +119,8 @@ pub struct TrajectoryConfig {
     /// the UGV any fixed weighting was worse than equal weights); the footprint model fixes the
     /// cause (0.016 m), so this stays off by default.
     pub edge_sigma_factors: Option<[f64; 4]>,
+    /// How far the first motion is followed for the start heading, m.
+    pub start_chord_m: f64,
 }
 
 impl Default for TrajectoryConfig {
@@ -127,6 +139,7 @@ impl Default for TrajectoryConfig {
             heading_window_frames: 16,
             heading_prior_sigma_rad: Some(0.35),
             edge_sigma_factors: None,
+            start_chord_m: 0.3,
         }
     }
 }
@@ -198,6 +211,8 @@ pub struct Trajectory {
     pub stats: TrajectoryStats,
     /// The method used.
     pub method: PoseMethod,
+    /// The robot's heading at the start ([`start_heading`]), when the track or the fit gives one.
+    pub start_heading: Option<StartHeading>,
 }
 
 impl Trajectory {
@@ -245,6 +260,8 @@ struct Meas {
     xy: Vector2<f64>,
     cov: Matrix2<f64>,
     rms_px: Option<f64>,
+    /// The fit's yaw and σ, rad, where it observed the yaw.
+    yaw: Option<(f64, f64)>,
 }
 
 fn measure(
@@ -276,7 +293,8 @@ fn measure(
                 return None;
             }
             cov = cov * factor * factor + floor;
-            Some(Meas { xy: Vector2::new(pose.0, pose.1), cov, rms_px: Some(fit.rms_px) })
+            let yaw = (fit.yaw_observable && fit.covariance[(2, 2)] > 0.0).then(|| (fit.pose.yaw_rad, fit.covariance[(2, 2)].sqrt() * factor));
+            Some(Meas { xy: Vector2::new(pose.0, pose.1), cov, rms_px: Some(fit.rms_px), yaw })
         }
         PoseMethod::IppeBbox => {
             let rect = 0.5 * (body.length_m + body.width_m);
@@ -285,7 +303,7 @@ fn measure(
                 return None;
             }
             let cov = Matrix2::identity() * (cfg.ippe_sigma_m * factor).powi(2) + floor;
-            Some(Meas { xy: Vector2::new(x, y), cov, rms_px: None })
+            Some(Meas { xy: Vector2::new(x, y), cov, rms_px: None, yaw: None })
         }
     }
 }
@@ -463,6 +481,17 @@ pub fn extract_trajectory(
         fill_headings(points, cfg.heading_min_speed_m_s, cfg.heading_chord_m, cfg.heading_window_frames, fallback)
     };
     let own = heading(&mut points, 0.0);
+    let fit_yaw: Vec<Option<(f64, f64)>> = meas.iter().map(|m| m.as_ref().and_then(|m| m.yaw)).collect();
+    let start = |points: &mut [TrajectoryPoint]| {
+        let h = start_heading::estimate(points, &fit_yaw, cfg.heading_min_speed_m_s, cfg.start_chord_m);
+        if let Some(h) = h {
+            for p in points.iter_mut().take(h.still_frames.max(1)) {
+                p.yaw_rad = h.yaw_rad;
+            }
+        }
+        h
+    };
+    let mut start_heading = start(&mut points);
     // Pass 2: the direction of travel as the fit's yaw prior; where the robot stands, the
     // heading carried from where it last moved (a robot that never moves gets none).
     if cfg.method == PoseMethod::GroundFit && cfg.heading_prior_sigma_rad.is_some() && own.iter().any(|&o| o) {
@@ -471,10 +500,14 @@ pub fn extract_trajectory(
             .zip(poses)
             .zip(&points)
             .zip(&own)
-            .map(|(((o, p), tp), &own)| {
+            .enumerate()
+            .map(|(k, (((o, p), tp), &own))| {
                 let mut c = *cfg;
-                if !own {
-                    c.heading_prior_sigma_rad = c.heading_prior_sigma_rad.map(|s| 2.0 * s);
+                match start_heading {
+                    // Where it stands at the start: the start heading, as sure as it is.
+                    Some(h) if k < h.still_frames => c.heading_prior_sigma_rad = c.heading_prior_sigma_rad.map(|s| s.max(h.sigma_rad)),
+                    _ if !own => c.heading_prior_sigma_rad = c.heading_prior_sigma_rad.map(|s| 2.0 * s),
+                    _ => {}
                 }
                 measure(o, p, camera, body, &c, Some(tp.yaw_rad))
             })
@@ -483,6 +516,7 @@ pub fn extract_trajectory(
             let fallback = points.first().map_or(0.0, |p| p.yaw_rad);
             points = filter_pass(observations, &meas2, cfg)?;
             heading(&mut points, fallback);
+            start_heading = start(&mut points);
         }
     }
     let rms: Vec<f64> = points.iter().filter_map(|p| p.fit_rms_px).collect();
@@ -496,7 +530,7 @@ pub fn extract_trajectory(
         mean_fit_rms_px: if rms.is_empty() { 0.0 } else { rms.iter().sum::<f64>() / rms.len() as f64 },
         length_m,
     };
-    Ok(Trajectory { points, stats, method: cfg.method })
+    Ok(Trajectory { points, stats, method: cfg.method, start_heading })
 }
 
 /// Where a plan-frame ground point appears in a frame (for overlays), px.
