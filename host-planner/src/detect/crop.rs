@@ -33,10 +33,11 @@ pub struct CropConfig {
     pub context: f32,
     /// The smallest crop side, px.
     pub min_side_px: u32,
-    /// The network input's side for a crop, px (a multiple of the model's stride).
+    /// The smallest network input side for a crop, px (a multiple of the model's stride).
     pub input_px: u32,
-    /// A crop is used only where it shows the robot at least this many times more input pixels
-    /// per frame pixel than the whole-frame pass (else the whole frame is searched).
+    /// A crop's input side is the smallest multiple of 32 px (at least `input_px`) that shows the
+    /// robot at least this many times sharper than the whole-frame pass; where that input costs
+    /// as many pixels as the whole frame's, the whole frame is searched instead.
     pub min_gain: f32,
     /// The input's longer side for the acquisition pass, px: the whole frame at a larger size
     /// while there is no track (0: the usual size).
@@ -50,8 +51,8 @@ pub struct CropConfig {
 }
 
 impl Default for CropConfig {
-    /// Start at score 0.5, keep ≥ 0.25, a crop 3× the box (at least 96 px) run at 160×160, only
-    /// where that is ≥ 1.25× the whole frame's resolution; acquisition at 640; the tracker's gate
+    /// Start at score 0.5, keep ≥ 0.25, a crop 3× the box (at least 96 px) run at 160×160 or
+    /// more, ≥ 1.25× the whole frame's resolution; acquisition at 640; the tracker's gate
     /// (½ diagonal per frame, ×1.5 size per frame); the track dropped after 8 frames.
     fn default() -> Self {
         Self {
@@ -178,13 +179,17 @@ impl CropTracker {
         let grow = 1.0 + self.cfg.max_jump_diag * (k as f32 - 1.0);
         let side = (pred.width().max(pred.height()) * self.cfg.context * grow).max(self.cfg.min_side_px as f32);
         let side = side.min(frame_w.min(frame_h) as f32).round().max(1.0) as u32;
-        let scale = self.cfg.input_px as f32 / side as f32;
-        if !can_resize || scale < self.cfg.min_gain * whole_scale {
+        // At least `min_gain` times the whole frame's resolution, in whole multiples of 32 px.
+        let need = (side as f32 * whole_scale * self.cfg.min_gain / 32.0).ceil() as u32 * 32;
+        let input_px = self.cfg.input_px.max(need);
+        let whole_px = whole_scale * frame_w as f32 * whole_scale * frame_h as f32;
+        // A crop that costs as much as the whole frame gains nothing.
+        if !can_resize || (input_px * input_px) as f32 >= whole_px {
             return Search::Whole;
         }
         let (cx, cy) = pred.center();
         let place = |c: f32, len: u32| -> u32 { (c - side as f32 / 2.0).round().clamp(0.0, (len - side) as f32) as u32 };
-        Search::Crop { region: Region { x: place(cx, frame_w), y: place(cy, frame_h), width: side, height: side }, input_px: self.cfg.input_px }
+        Search::Crop { region: Region { x: place(cx, frame_w), y: place(cy, frame_h), width: side, height: side }, input_px }
     }
 
     fn fits(&self, f: usize, d: &Detection) -> bool {
@@ -283,9 +288,14 @@ mod tests {
             }
             other => panic!("expected a crop, got {other:?}"),
         }
-        // A fixed-size model, or a crop no sharper than the whole frame: the whole frame.
+        // A fixed-size model, or a crop that would cost the whole frame's pixels: the whole frame.
         assert_eq!(t.next(3, 1280, 704, 0.25, false), Search::Whole);
-        assert_eq!(t.next(3, 1280, 704, 1.2, true), Search::Whole);
+        assert_eq!(t.next(3, 160, 120, 1.0, true), Search::Whole);
+        // A big robot: the crop's input grows to keep 1.25x the whole frame's resolution.
+        match t.next(3, 1280, 704, 1.2, true) {
+            Search::Crop { input_px, .. } => assert_eq!(input_px, 192),
+            other => panic!("expected a crop, got {other:?}"),
+        }
     }
 
     #[test]

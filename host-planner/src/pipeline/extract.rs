@@ -130,7 +130,12 @@ impl Timer {
 
     /// Adds the time since `t` to `stage`.
     pub fn add(&mut self, stage: &'static str, t: Instant) {
-        *self.rows.entry(stage).or_insert(0.0) += t.elapsed().as_secs_f64();
+        self.add_seconds(stage, t.elapsed().as_secs_f64());
+    }
+
+    /// Adds `seconds` (timed elsewhere, e.g. on another thread) to `stage`.
+    pub fn add_seconds(&mut self, stage: &'static str, seconds: f64) {
+        *self.rows.entry(stage).or_insert(0.0) += seconds;
     }
 }
 

@@ -24,6 +24,17 @@ use crate::geometry::ground_pose::{BodyBox, BoundingBox};
 use crate::geometry::plan_frame::GroundPlane;
 use crate::video::{self, VideoInfo};
 
+/// Frames the detector thread runs ahead of the camera motion.
+const DETECT_AHEAD: usize = 2;
+
+/// A decoded frame and its boxes, from the detector thread.
+struct Detected {
+    frame: video::Frame,
+    dets: Vec<Detection>,
+    decode_s: f64,
+    detect_s: f64,
+}
+
 /// Detections below this score are not masked out of the camera-motion features.
 const MASK_MIN_SCORE: f32 = 0.25;
 
@@ -152,29 +163,72 @@ pub fn observe(req: &mut ExtractRequest<'_>, inputs: &Inputs, timer: &mut Timer)
     let mut seen = Observed { per_frame: Vec::new(), poses: Vec::new(), first_rgb: None, crop: None };
     // The decoder was opened above; this is the estimator's set-up.
     timer.add("camera_motion", t);
-    loop {
-        if req.cancel.is_cancelled() {
-            return Err(PipelineError::Cancelled);
+    // Two stages on two threads: decode + detect frame k+1 while the camera motion of frame k
+    // runs (it needs frame k's boxes for its mask). A bounded channel of DETECT_AHEAD frames
+    // each way; "detect_wait" is the time the camera motion waited for the detector.
+    let (to_main, from_detector) = std::sync::mpsc::sync_channel::<Result<Detected, PipelineError>>(DETECT_AHEAD);
+    let cancel = req.cancel;
+    let outcome = std::thread::scope(|scope| -> Result<(), PipelineError> {
+        let detector = scope.spawn(move || {
+            for k in 0.. {
+                if cancel.is_cancelled() {
+                    break;
+                }
+                let t0 = std::time::Instant::now();
+                let Some(frame) = reader.next() else { break };
+                let t1 = std::time::Instant::now();
+                let item = frame.map_err(PipelineError::from).and_then(|frame| {
+                    let dets = boxes.of_frame(k, &frame)?;
+                    Ok(Detected { frame, dets, decode_s: (t1 - t0).as_secs_f64(), detect_s: t1.elapsed().as_secs_f64() })
+                });
+                let failed = item.is_err();
+                if to_main.send(item).is_err() || failed {
+                    break;
+                }
+            }
+            boxes.crop_stats()
+        });
+        let mut result = Ok(());
+        loop {
+            if req.cancel.is_cancelled() {
+                result = Err(PipelineError::Cancelled);
+                break;
+            }
+            let t = timer.start();
+            let Ok(item) = from_detector.recv() else { break };
+            timer.add("detect_wait", t);
+            let Detected { frame, dets, decode_s, detect_s } = match item {
+                Ok(d) => d,
+                Err(e) => {
+                    result = Err(e);
+                    break;
+                }
+            };
+            timer.add_seconds("decode", decode_s);
+            timer.add_seconds("detect", detect_s);
+            let t = timer.start();
+            let masks: Vec<BoundingBox> = dets.iter().filter(|d| d.score >= MASK_MIN_SCORE).map(|d| to_bbox(&d.bbox)).collect();
+            let pose = match motion.push_rgb(frame.width as usize, frame.height as usize, &frame.data, &masks) {
+                Ok(p) => p,
+                Err(e) => {
+                    result = Err(e.into());
+                    break;
+                }
+            };
+            timer.add("camera_motion", t);
+            if seen.first_rgb.is_none() {
+                seen.first_rgb = Some(frame.data);
+            }
+            seen.per_frame.push(dets);
+            seen.poses.push(pose);
+            (req.progress)("detect + camera motion", seen.per_frame.len() as u64, total);
         }
-        let t = timer.start();
-        let Some(frame) = reader.next() else { break };
-        let frame = frame?;
-        timer.add("decode", t);
-        let t = timer.start();
-        let dets = boxes.of_frame(seen.per_frame.len(), &frame)?;
-        timer.add("detect", t);
-        let t = timer.start();
-        let masks: Vec<BoundingBox> = dets.iter().filter(|d| d.score >= MASK_MIN_SCORE).map(|d| to_bbox(&d.bbox)).collect();
-        let pose = motion.push_rgb(frame.width as usize, frame.height as usize, &frame.data, &masks)?;
-        timer.add("camera_motion", t);
-        if seen.first_rgb.is_none() {
-            seen.first_rgb = Some(frame.data);
-        }
-        seen.per_frame.push(dets);
-        seen.poses.push(pose);
-        (req.progress)("detect + camera motion", seen.per_frame.len() as u64, total);
-    }
-    seen.crop = boxes.crop_stats();
+        // Unblocks the detector thread if it is waiting to send.
+        drop(from_detector);
+        seen.crop = detector.join().unwrap_or_default();
+        result
+    });
+    outcome?;
     if seen.per_frame.is_empty() {
         return Err(PipelineError::EmptyVideo { video: req.video.to_path_buf() });
     }

@@ -4,7 +4,8 @@
 //! In: the [`Inputs`], what stages 1–3 made ([`Observed`], [`Located`], [`Routed`]). Out: a
 //! [`Staged`] run — the [`Staging`] folder holding `trajectory.csv`, `plan.bin`, `overlay.png`,
 //! `plot.png` and (when asked and ffmpeg is there) `annotated.mp4`, drawn from a second pass
-//! over the video; pixels of the video's frames, positions in the plan frame (m).
+//! over the video (written at half size for frames from [`ANNOTATE_HALF_FROM_PX`] wide); pixels
+//! of the video's frames, positions in the plan frame (m).
 
 use super::extract::{ExtractRequest, Timer};
 use super::locate::Located;
@@ -25,6 +26,26 @@ pub struct Staged {
     pub annotated: bool,
     /// Why an output was left out.
     pub note: Option<&'static str>,
+}
+
+/// annotated.mp4 is written at half size from this frame width up, px.
+pub const ANNOTATE_HALF_FROM_PX: u32 = 960;
+
+/// `out` (half `frame`'s even size) = the 2×2 means of `frame`.
+fn halve(frame: &video::Frame, out: &mut video::Frame) {
+    let (w, ow, oh) = (frame.width as usize, out.width as usize, out.height as usize);
+    out.index = frame.index;
+    for y in 0..oh {
+        let (r0, r1) = (&frame.data[2 * y * w * 3..(2 * y + 1) * w * 3], &frame.data[(2 * y + 1) * w * 3..(2 * y + 2) * w * 3]);
+        let row = &mut out.data[y * ow * 3..(y + 1) * ow * 3];
+        for x in 0..ow {
+            for c in 0..3 {
+                let i = 6 * x + c;
+                let sum = u16::from(r0[i]) + u16::from(r0[i + 3]) + u16::from(r1[i]) + u16::from(r1[i + 3]);
+                row[3 * x + c] = ((sum + 2) / 4) as u8;
+            }
+        }
+    }
 }
 
 /// The plot's and the overlay's colours (RGB).
@@ -107,9 +128,13 @@ fn annotate(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, foun
     let (w, h) = (inputs.info.width, inputs.info.height);
     let n = seen.per_frame.len();
     let traj_xy = found.trajectory.xy();
-    // x264 "ultrafast": half veryfast's encode time here (a bigger file; a
-    // visualisation, not the product).
-    let mut writer = VideoWriter::create(staged.staging.path("annotated.mp4"), w, h, &WriterOptions { fps: inputs.fps(), preset: "ultrafast".into(), ..WriterOptions::default() })?;
+    // x264 "ultrafast": half veryfast's encode time here (a bigger file; a visualisation, not
+    // the product). Frames wider than ANNOTATE_HALF_FROM_PX are drawn at full size and written
+    // at half: a quarter of the pixels to encode.
+    let half = w >= ANNOTATE_HALF_FROM_PX && w % 2 == 0 && h % 2 == 0;
+    let (ow, oh) = if half { (w / 2, h / 2) } else { (w, h) };
+    let mut writer = VideoWriter::create(staged.staging.path("annotated.mp4"), ow, oh, &WriterOptions { fps: inputs.fps(), preset: "ultrafast".into(), ..WriterOptions::default() })?;
+    let mut small = video::Frame { index: 0, width: ow, height: oh, data: vec![0; ow as usize * oh as usize * 3] };
     timer.add("annotate_encode", t);
     let mut reader = video::Prefetch::new(video::open(req.video)?, 2);
     for k in 0.. {
@@ -140,7 +165,12 @@ fn annotate(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, foun
         }
         timer.add("annotate_draw", t);
         let t = timer.start();
-        writer.write(&frame)?;
+        if half {
+            halve(&frame, &mut small);
+            writer.write(&small)?;
+        } else {
+            writer.write(&frame)?;
+        }
         timer.add("annotate_encode", t);
         (req.progress)("annotated video", k as u64 + 1, n as u64);
     }

@@ -139,7 +139,7 @@ impl Default for TrajectoryConfig {
             heading_window_frames: 16,
             heading_prior_sigma_rad: Some(0.35),
             edge_sigma_factors: None,
-            start_chord_m: 0.3,
+            start_chord_m: 0.5,
         }
     }
 }
