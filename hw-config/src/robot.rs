@@ -19,6 +19,10 @@
 //! #                                 #   origin under the box's centre), 4..=256 of them within
 //! #                                 #   the body box (+20 % + 2 cm); when given, the pose fit and the built-in
 //! #                                 #   dreamer project these instead of the box (and footprint)
+//! # reference_x_m = 0.0             # optional: the point the robot's odometry tracks (e.g. a
+//! # reference_y_m = 0.0             #   quadruped's trunk origin), ahead (+x) and left (+y) of the
+//! #                                 #   body box's centre, m, inside the box; extracted paths
+//! #                                 #   and plans are of this point (default 0: the box's centre)
 //!
 //! [kinematics]                     # diff_drive only
 //! wheel_radius_m = 0.085
@@ -143,12 +147,26 @@ pub struct Body {
     /// projection is several pixels wider than a rounded robot's, and the fit pays for it.
     #[serde(default)]
     pub outline_m: Option<Vec<[f64; 3]>>,
+    /// The point the robot's odometry tracks (e.g. a quadruped's trunk origin, a UGV's axle
+    /// centre), ahead (+x) of the body box's centre in the robot frame, m (default 0). Extracted
+    /// trajectories and plans are of this point.
+    #[serde(default)]
+    pub reference_x_m: Option<f64>,
+    /// The reference point's offset to the left (+y) of the body box's centre, m (default 0).
+    #[serde(default)]
+    pub reference_y_m: Option<f64>,
 }
 
 /// Outline points a robot file may give (each costs a projection per fit iteration).
 pub const OUTLINE_POINTS: std::ops::RangeInclusive<usize> = 4..=256;
 
 impl Body {
+    /// The reference point `(x_m, y_m)` in the robot frame, relative to the body box's centre
+    /// (`(0, 0)` unless the file gives one).
+    pub fn reference_m(&self) -> (f64, f64) {
+        (self.reference_x_m.unwrap_or(0.0), self.reference_y_m.unwrap_or(0.0))
+    }
+
     /// The ground footprint `(length_m, width_m, offset_x_m)` when the file gives one.
     pub fn footprint(&self) -> Option<(f64, f64, f64)> {
         if self.footprint_length_m.is_none() && self.footprint_width_m.is_none() {
@@ -578,6 +596,13 @@ impl RobotConfig {
         }
         if let Some(outline) = &b.outline_m {
             validate_outline(&mut v, b, outline);
+        }
+        // The reference point lies inside the body box.
+        if let Some(x) = b.reference_x_m {
+            v.within("body.reference_x_m", x, -b.length_m.max(0.0) / 2.0, b.length_m.max(0.0) / 2.0);
+        }
+        if let Some(y) = b.reference_y_m {
+            v.within("body.reference_y_m", y, -b.width_m.max(0.0) / 2.0, b.width_m.max(0.0) / 2.0);
         }
 
         let l = &raw.limits;

@@ -203,3 +203,17 @@ fn go2_dds_driver_is_validated() {
     let msg = err(profiles::ROBOT_UGV_ODRIVE.replace("protocol = \"odrive-can\"", "protocol = \"unitree-go2-dds\""));
     assert!(msg.contains("driver.protocol must be a protocol for kind = \"diff_drive\""), "{msg}");
 }
+
+#[test]
+fn body_reference_point_defaults_to_the_box_centre_and_stays_inside_it() {
+    // ugv-odrive's body box: 0.60 x 0.45 m.
+    let with = |lines: &str| profiles::ROBOT_UGV_ODRIVE.replace("base_height_m = 0.05\n", &format!("base_height_m = 0.05\n{lines}\n"));
+    let plain = RobotConfig::from_toml_str(profiles::ROBOT_UGV_ODRIVE, "robots/ugv.toml").unwrap();
+    assert_eq!(plain.body.reference_m(), (0.0, 0.0));
+    let r = RobotConfig::from_toml_str(&with("reference_x_m = -0.12\nreference_y_m = 0.02"), "robots/ugv.toml").unwrap();
+    assert_eq!(r.body.reference_m(), (-0.12, 0.02));
+    let out = robot_err(&with("reference_x_m = 0.5")).to_string();
+    assert!(out.contains("robots/ugv.toml: body.reference_x_m must be within -0.3..=0.3, got 0.5"), "{out}");
+    let out = robot_err(&with("reference_y_m = -0.3")).to_string();
+    assert!(out.contains("body.reference_y_m must be within -0.225..=0.225, got -0.3"), "{out}");
+}

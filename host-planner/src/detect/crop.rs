@@ -5,8 +5,8 @@
 //!
 //! In: per frame, the frame's size and what the detector found in the crop or the whole frame
 //! (frame pixels). Out: a [`Search`] for the next frame (the crop [`Region`] and its network input
-//! size, or the whole frame at its usual size where a crop would be no sharper, or — while there is
-//! no track — the whole frame at a larger input) and, for every frame, the detections to hand on to
+//! size, or the whole frame at its usual size where there is no track or a crop would cost as much, and
+//! then — where that found no robot — the whole frame at a larger input) and, for every frame, the detections to hand on to
 //! [`super::track::track_robot`], with a box of the other robot class that fits the track
 //! relabelled as the robot (the robot file says what the robot is; the detector only confuses the
 //! two classes' looks) and counted.
@@ -31,16 +31,16 @@ pub struct CropConfig {
     pub min_score: f32,
     /// The crop's side over the predicted box's longer side.
     pub context: f32,
-    /// The smallest crop side, px.
-    pub min_side_px: u32,
     /// The smallest network input side for a crop, px (a multiple of the model's stride).
     pub input_px: u32,
-    /// A crop's input side is the smallest multiple of 32 px (at least `input_px`) that shows the
-    /// robot at least this many times sharper than the whole-frame pass; where that input costs
-    /// as many pixels as the whole frame's, the whole frame is searched instead.
+    /// The crop's resolution over the whole-frame pass's. 1 (the default) keeps the scale the
+    /// model sees the robot at, and with it the boxes the robot's shape model was fitted to
+    /// (on the quadruped demo, crops at 1.25–2.5× gave boxes 5–18 px off that shape); the
+    /// crop then saves the background's pixels, not adds the robot's. Where the crop's input
+    /// costs as many pixels as the whole frame's, the whole frame is searched instead.
     pub min_gain: f32,
-    /// The input's longer side for the acquisition pass, px: the whole frame at a larger size
-    /// while there is no track (0: the usual size).
+    /// The input's longer side for the acquisition pass, px: the whole frame again at a larger
+    /// size where the usual pass found no robot and there is no track (0: none).
     pub acquire_input_px: u32,
     /// Largest centre jump per frame, in diagonals of the last box.
     pub max_jump_diag: f32,
@@ -51,17 +51,16 @@ pub struct CropConfig {
 }
 
 impl Default for CropConfig {
-    /// Start at score 0.5, keep ≥ 0.25, a crop 3× the box (at least 96 px) run at 160×160 or
-    /// more, ≥ 1.25× the whole frame's resolution; acquisition at 640; the tracker's gate
+    /// Start at score 0.5, keep ≥ 0.25, a crop 3× the box at the whole frame's resolution with an
+    /// input of at least 128×128; acquisition at 640 after a miss; the tracker's gate
     /// (½ diagonal per frame, ×1.5 size per frame); the track dropped after 8 frames.
     fn default() -> Self {
         Self {
             start_score: 0.5,
             min_score: 0.25,
             context: 3.0,
-            min_side_px: 96,
-            input_px: 160,
-            min_gain: 1.25,
+            input_px: 128,
+            min_gain: 1.0,
             acquire_input_px: 640,
             max_jump_diag: 0.5,
             max_scale: 1.5,
@@ -108,7 +107,8 @@ pub enum Search {
     },
     /// The whole frame at the detector's usual input size.
     Whole,
-    /// The whole frame with the input's longer side at `input_px` (no track).
+    /// The whole frame with the input's longer side at `input_px` (no track, and the usual pass
+    /// found no robot).
     Acquire {
         /// The input's longer side, px.
         input_px: u32,
@@ -170,18 +170,14 @@ impl CropTracker {
     /// `whole_scale` input pixels per frame pixel; `can_resize` says whether the model takes
     /// other input sizes (a fixed-size model gets crops and whole frames at its own size).
     pub fn next(&self, f: usize, frame_w: u32, frame_h: u32, whole_scale: f32, can_resize: bool) -> Search {
-        let Some((pred, k)) = self.predict(f) else {
-            if can_resize && self.cfg.acquire_input_px > 0 {
-                return Search::Acquire { input_px: self.cfg.acquire_input_px };
-            }
-            return Search::Whole;
-        };
+        let Some((pred, k)) = self.predict(f) else { return Search::Whole };
         let grow = 1.0 + self.cfg.max_jump_diag * (k as f32 - 1.0);
-        let side = (pred.width().max(pred.height()) * self.cfg.context * grow).max(self.cfg.min_side_px as f32);
-        let side = side.min(frame_w.min(frame_h) as f32).round().max(1.0) as u32;
-        // At least `min_gain` times the whole frame's resolution, in whole multiples of 32 px.
-        let need = (side as f32 * whole_scale * self.cfg.min_gain / 32.0).ceil() as u32 * 32;
-        let input_px = self.cfg.input_px.max(need);
+        let context = pred.width().max(pred.height()) * self.cfg.context * grow;
+        // The crop at `min_gain` times the whole frame's resolution, its input at least
+        // `input_px` (more context around a small robot), in whole multiples of 32 px.
+        let scale = whole_scale * self.cfg.min_gain;
+        let input_px = self.cfg.input_px.max((context * scale / 32.0).ceil() as u32 * 32);
+        let side = ((input_px as f32 / scale).round() as u32).clamp(1, frame_w.min(frame_h));
         let whole_px = whole_scale * frame_w as f32 * whole_scale * frame_h as f32;
         // A crop that costs as much as the whole frame gains nothing.
         if !can_resize || (input_px * input_px) as f32 >= whole_px {
@@ -190,6 +186,17 @@ impl CropTracker {
         let (cx, cy) = pred.center();
         let place = |c: f32, len: u32| -> u32 { (c - side as f32 / 2.0).round().clamp(0.0, (len - side) as f32) as u32 };
         Search::Crop { region: Region { x: place(cx, frame_w), y: place(cy, frame_h), width: side, height: side }, input_px }
+    }
+
+    /// Whether frame `f` has a track to search a crop of (else a whole-frame pass that finds no
+    /// robot is followed by [`Search::Acquire`] where the model takes other sizes).
+    pub fn tracking(&self, f: usize) -> bool {
+        self.predict(f).is_some()
+    }
+
+    /// The acquisition pass's input size, if any.
+    pub fn acquire_input_px(&self) -> Option<u32> {
+        (self.cfg.acquire_input_px > 0).then_some(self.cfg.acquire_input_px)
     }
 
     fn fits(&self, f: usize, d: &Detection) -> bool {
@@ -271,29 +278,31 @@ mod tests {
     }
 
     #[test]
-    fn acquires_then_crops_around_the_predicted_box() {
+    fn crops_around_the_predicted_box_once_tracking() {
         let mut t = tracker();
-        assert_eq!(t.next(0, 1280, 704, 0.25, true), Search::Acquire { input_px: 640 });
+        assert_eq!(t.next(0, 1280, 704, 0.25, true), Search::Whole);
+        assert!(!t.tracking(0));
         // A weak box does not start a track.
-        assert!(t.update(0, Search::Acquire { input_px: 640 }, vec![det("ugv", 0.3, 600.0, 300.0, 640.0, 330.0)], 1280, 704).is_some());
-        assert_eq!(t.next(1, 1280, 704, 0.25, true), Search::Acquire { input_px: 640 });
+        assert!(t.update(0, Search::Whole, vec![det("ugv", 0.3, 600.0, 300.0, 640.0, 330.0)], 1280, 704).is_some());
+        assert!(!t.tracking(1));
         t.update(1, Search::Whole, vec![det("ugv", 0.9, 600.0, 300.0, 640.0, 330.0)], 1280, 704);
         t.update(2, Search::Whole, vec![det("ugv", 0.9, 610.0, 300.0, 650.0, 330.0)], 1280, 704);
-        // Predicted at 620..660 (10 px/frame): a 3 x 40 = 120 px crop centred on x = 640.
+        // Predicted at 620..660 (10 px/frame): the 128 px input at 0.25 px/px is a 512 px crop
+        // centred on (640, 315), shifted to stay in the frame.
         match t.next(3, 1280, 704, 0.25, true) {
             Search::Crop { region, input_px } => {
-                assert_eq!(input_px, 160);
-                assert_eq!((region.width, region.height), (120, 120));
-                assert_eq!((region.x, region.y), (580, 255));
+                assert_eq!(input_px, 128);
+                assert_eq!((region.width, region.height), (512, 512));
+                assert_eq!((region.x, region.y), (384, 59));
             }
             other => panic!("expected a crop, got {other:?}"),
         }
         // A fixed-size model, or a crop that would cost the whole frame's pixels: the whole frame.
         assert_eq!(t.next(3, 1280, 704, 0.25, false), Search::Whole);
-        assert_eq!(t.next(3, 160, 120, 1.0, true), Search::Whole);
-        // A big robot: the crop's input grows to keep 1.25x the whole frame's resolution.
-        match t.next(3, 1280, 704, 1.2, true) {
-            Search::Crop { input_px, .. } => assert_eq!(input_px, 192),
+        assert_eq!(t.next(3, 160, 120, 0.5, true), Search::Whole);
+        // A sharper pass (0.5 px/px): 3 x 40 px of context need 64 px, so the 128 px minimum.
+        match t.next(3, 1280, 704, 0.5, true) {
+            Search::Crop { region, input_px } => assert_eq!((input_px, region.width), (128, 256)),
             other => panic!("expected a crop, got {other:?}"),
         }
     }
@@ -326,6 +335,7 @@ mod tests {
         let cut = det("ugv", 0.9, edge, 300.0, edge + 40.0, 330.0);
         assert_eq!(t.update(1, Search::Crop { region, input_px: 160 }, vec![cut], 1280, 704), None);
         assert!(matches!(t.next(3, 1280, 704, 0.25, true), Search::Crop { .. }));
-        assert_eq!(t.next(9, 1280, 704, 0.25, true), Search::Acquire { input_px: 640 });
+        assert_eq!(t.next(9, 1280, 704, 0.25, true), Search::Whole);
+        assert!(!t.tracking(9));
     }
 }

@@ -33,7 +33,10 @@ pub fn check(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: 
             let detected = obs.is_some_and(|o| o.source == BoxSource::Detected);
             let size_ratio = match (obs.and_then(|o| o.bbox), pose) {
                 (Some(b), Some(c)) if detected => {
-                    let fitted = GroundPose { x_m: p.x_m, y_m: p.y_m, yaw_rad: p.yaw_rad };
+                    // The trajectory is of the reference point; the body box is about its centre.
+                    let (rx, ry) = req.robot.body.reference_m();
+                    let (sn, cs) = p.yaw_rad.sin_cos();
+                    let fitted = GroundPose { x_m: p.x_m - (cs * rx - sn * ry), y_m: p.y_m - (sn * rx + cs * ry), yaw_rad: p.yaw_rad };
                     inputs.body.image_box(&inputs.camera, &c.plan_frame(), &fitted).map(|pred| {
                         let h = pred.v_max_px - pred.v_min_px;
                         if h > 1.0 { (b.v_max_px - b.v_min_px) / h } else { f64::NAN }

@@ -4,7 +4,8 @@
 //!
 //! In: [`Observed`] (detections in pixels, camera poses), the [`Inputs`] (camera, body box,
 //! classes, fps). Out: [`Located`] — the tracked box of every frame ([`Observation`], pixels,
-//! s) and the [`Trajectory`] in the plan frame (m, s, rad), or
+//! s) and the [`Trajectory`] in the plan frame (m, s, rad) of the robot file's reference point
+//! ([`to_reference_point`]; the body box's centre by default), or
 //! [`PipelineError::WrongRobotKind`] when the video shows another kind of robot than the robot
 //! file.
 
@@ -67,7 +68,28 @@ pub fn locate(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed) -> Res
         other => other,
     }
     .map_err(|source| PipelineError::Trajectory { video: req.video.to_path_buf(), source })?;
+    let trajectory = to_reference_point(trajectory, req.robot.body.reference_m());
     Ok(Located { observations, trajectory, detected, bridged })
+}
+
+/// The trajectory of the robot file's reference point (`body.reference_x_m`, `reference_y_m`:
+/// the point its odometry tracks, robot frame, m, relative to the body box's centre) instead of
+/// the body box's centre: each position (smoothed and measured) moved by the offset turned by
+/// that frame's heading. The velocities stay the box centre's (the same up to the turn rate
+/// times the offset).
+pub fn to_reference_point(mut trajectory: Trajectory, (rx, ry): (f64, f64)) -> Trajectory {
+    if rx == 0.0 && ry == 0.0 {
+        return trajectory;
+    }
+    for p in &mut trajectory.points {
+        let (s, c) = p.yaw_rad.sin_cos();
+        let (dx, dy) = (c * rx - s * ry, s * rx + c * ry);
+        p.x_m += dx;
+        p.y_m += dy;
+        p.measured_xy_m = p.measured_xy_m.map(|(x, y)| (x + dx, y + dy));
+    }
+    trajectory.stats.length_m = trajectory.points.windows(2).map(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m)).sum();
+    trajectory
 }
 
 /// The robot kind seen in at least a quarter of the frames instead of the robot file's, if any.
@@ -90,4 +112,34 @@ fn wrong_kind(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed) -> Opt
         frames,
         total: n,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trajectory::{PointFlag, TrajectoryPoint, TrajectoryStats, PoseMethod};
+
+    #[test]
+    fn the_reference_point_turns_with_the_heading() {
+        let point = |x_m: f64, yaw_rad: f64| TrajectoryPoint {
+            frame: 0,
+            t_s: 0.0,
+            x_m,
+            y_m: 0.0,
+            yaw_rad,
+            vx_m_s: 0.0,
+            vy_m_s: 0.0,
+            sigma_m: 0.01,
+            flag: PointFlag::Measured,
+            measured_xy_m: Some((x_m, 0.0)),
+            fit_rms_px: None,
+        };
+        let t = Trajectory { points: vec![point(1.0, 0.0), point(2.0, std::f64::consts::FRAC_PI_2)], stats: TrajectoryStats::default(), method: PoseMethod::GroundFit, start_heading: None };
+        assert_eq!(to_reference_point(t.clone(), (0.0, 0.0)), t);
+        let moved = to_reference_point(t, (-0.1, 0.0));
+        // Facing +x: 0.1 m behind is -x; facing +y: 0.1 m behind is -y.
+        assert!((moved.points[0].x_m - 0.9).abs() < 1e-12 && moved.points[0].y_m.abs() < 1e-12);
+        assert!((moved.points[1].x_m - 2.0).abs() < 1e-12 && (moved.points[1].y_m + 0.1).abs() < 1e-12);
+        assert_eq!(moved.points[1].measured_xy_m.map(|m| (m.0 - 2.0).abs() < 1e-12 && (m.1 + 0.1).abs() < 1e-12), Some(true));
+    }
 }

@@ -18,9 +18,10 @@
 //! ([`crate::refine::backend_by_name`], [`crate::dream::backend_by_name`]), then the extraction.
 //! The `dreamtonav` binary's `cli/` only turns command lines into these requests.
 //!
-//! Frames are streamed: the decoded frame (and two read ahead), the camera-motion keyframe
-//! pyramid and per-frame boxes and poses are all that is kept, so memory does not grow with the
-//! video's length beyond a few hundred bytes per frame. A second pass over the video draws `annotated.mp4`.
+//! Frames are streamed: the decoded frame (and a few read ahead: two in the decoder's queue, two
+//! between the detector's thread and the camera motion), the camera-motion keyframe pyramid and
+//! per-frame boxes and poses are all that is kept, so memory does not grow with the video's length
+//! beyond a few hundred bytes per frame. A second pass over the video draws `annotated.mp4`.
 
 pub mod check;
 mod extract;

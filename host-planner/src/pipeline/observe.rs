@@ -116,13 +116,22 @@ impl Boxes {
                     Search::Whole => d.detect(frame)?,
                     Search::Acquire { input_px } => d.detect_region(frame, None, Some(input_px))?,
                 };
-                match tracker.update(k, search, dets, w, h) {
+                let dets = match tracker.update(k, search, dets, w, h) {
                     Some(dets) => dets,
                     // The crop missed: the whole frame.
                     None => {
                         let dets = d.detect(frame)?;
                         tracker.update(k, Search::Whole, dets, w, h).unwrap_or_default()
                     }
+                };
+                // No track and the usual pass found none: the whole frame at a larger input.
+                match tracker.acquire_input_px() {
+                    Some(input_px) if !tracker.tracking(k + 1) && d.accepts_any_size() => {
+                        let search = Search::Acquire { input_px };
+                        let more = d.detect_region(frame, None, Some(input_px))?;
+                        tracker.update(k, search, more, w, h).unwrap_or_default()
+                    }
+                    _ => dets,
                 }
             }
             Self::File(map) => map.get(&k).cloned().unwrap_or_default(),
