@@ -8,8 +8,8 @@
 //! With the shipped detector and crop tracking (the default), every clip must give a trajectory
 //! (no extraction error; the dream check may still reject a clip, and that is reported, not
 //! failed), crops must have found the robot in most frames, and the ground fit's ATE, final error
-//! and start-heading error must stay within the bounds below (about 1.5× what was measured when
-//! they were set; see `host-planner/VIDEO_AND_DETECTION.md`).
+//! and start-heading error must stay within the bounds below (1.5× what was measured when they
+//! were set; see `host-planner/VIDEO_AND_DETECTION.md`).
 //!
 //! Needs ffmpeg, ONNX Runtime and the shipped model: without them it prints "SKIPPED: ..." and
 //! passes, unless the environment variable CI is set.
@@ -106,11 +106,13 @@ fn unseen_clips_give_a_trajectory_within_bounds() {
         println!("SKIPPED: {} or ONNX Runtime missing (pip install onnxruntime==1.31.1)", model.display());
         return;
     }
-    // (clip, ATE bound, final bound, start-yaw bound), m and rad.
+    // (clip, ATE bound, final bound, start-yaw bound), m and rad: 1.5x what was measured on
+    // 24 Dec 2026 (ATE 0.070 / 0.033 / 0.061 m, final 0.050 / 0.037 / 0.067 m, start yaw
+    // 0.37 / 0.20 / 0.13 rad).
     let cases = [
-        ("husky-occluded-tiles", 0.14, 0.08, 0.6),
-        ("a1-orbit-grass", 0.08, 0.06, 0.6),
-        ("laikago-dolly-concrete-lowbr", 0.12, 0.16, 0.3),
+        ("husky-occluded-tiles", 0.105, 0.075, 0.55),
+        ("a1-orbit-grass", 0.05, 0.056, 0.30),
+        ("laikago-dolly-concrete-lowbr", 0.09, 0.10, 0.19),
     ];
     let mut failures = Vec::new();
     println!("{:<30} {:>8} {:>8} {:>10} {:>6}  dream check", "clip", "ATE", "final", "yaw0 err", "crops");

@@ -5,6 +5,8 @@
 //! score and an axis-aligned box in **frame pixels** (x right, y down, origin at the top-left
 //! corner of the top-left pixel) — and, across frames, a [`track::RobotTrack`] that follows the
 //! robot class of the robot file with temporal gating and flags the gaps it bridges.
+//! [`Detector::detect_region`] runs a crop of a frame (or the whole frame at another input size);
+//! [`crop::CropTracker`] says where the extraction looks next (detect, then track).
 //!
 //! Pipeline per frame: [`Letterbox`] (pad 114, RGB, /255, NCHW) → ONNX Runtime → decode
 //! ([`decode::decode_raw`] for the raw head `(1, 4+nc, N)`, [`decode::decode_nms`] for the
