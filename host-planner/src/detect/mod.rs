@@ -5,6 +5,8 @@
 //! score and an axis-aligned box in **frame pixels** (x right, y down, origin at the top-left
 //! corner of the top-left pixel) — and, across frames, a [`track::RobotTrack`] that follows the
 //! robot class of the robot file with temporal gating and flags the gaps it bridges.
+//! [`Detector::detect_region`] runs a crop of a frame (or the whole frame at another input size);
+//! [`crop::CropTracker`] says where the extraction looks next (detect, then track).
 //!
 //! Pipeline per frame: [`Letterbox`] (pad 114, RGB, /255, NCHW) → ONNX Runtime → decode
 //! ([`decode::decode_raw`] for the raw head `(1, 4+nc, N)`, [`decode::decode_nms`] for the
@@ -38,6 +40,7 @@ mod letterbox;
 mod names;
 pub mod openvino;
 pub mod runtime;
+pub mod crop;
 pub mod track;
 
 use std::path::PathBuf;
@@ -200,10 +203,15 @@ pub struct DetectorConfig {
     /// fixed-size export would) instead of the smallest stride-aligned rectangle. Off by default:
     /// the rectangle sees the same pixels for less work.
     pub square_input: bool,
+    /// Detect, then track ([`crop`]): after a confident detection, search a crop around the
+    /// predicted box at a higher resolution. `None` searches every whole frame at the model's
+    /// size (the path before crop tracking). Used by the extraction pipeline, not by
+    /// [`Detector::detect`].
+    pub crop: Option<crop::CropConfig>,
 }
 
 impl DetectorConfig {
-    /// Defaults for `model`: CPU, confidence 0.25, IoU 0.45, 300 detections.
+    /// Defaults for `model`: CPU, confidence 0.25, IoU 0.45, 300 detections, crop tracking on.
     pub fn new(model: impl Into<PathBuf>) -> Self {
         Self {
             model: model.into(),
@@ -216,6 +224,7 @@ impl DetectorConfig {
             intra_threads: None,
             class_names: None,
             square_input: false,
+            crop: Some(crop::CropConfig::default()),
         }
     }
 
