@@ -5,6 +5,8 @@
 //!
 //! * [`geometry`] — camera model, plan frame, homography and RANSAC, IPPE PnP, the
 //!   ground-constrained robot pose (pure code over nalgebra, no I/O);
+//! * [`camera_estimate`] — the camera file from the photo itself (`dreamtonav camera`): intrinsics
+//!   from EXIF or a given FOV, the mount fitted to the robot's silhouette and a floor marker;
 //! * [`camera_motion`] — the dream's camera pose in every frame from tracked ground features and
 //!   the metric ground homography (the paper's ORB-SLAM3 step);
 //! * [`filter`] — the constant-velocity EKF and the Rauch–Tung–Striebel smoother;
@@ -35,6 +37,7 @@
 //!   speed profile within the robot's limits, start pose).
 
 pub mod backend;
+pub mod camera_estimate;
 pub mod camera_motion;
 pub mod cancel;
 pub mod detect;
