@@ -80,6 +80,7 @@ fn plan_args(a: &DemoArgs) -> Result<PlanArgs, (u8, String)> {
         prompt,
         robot: dir.join("robot.toml"),
         camera: dir.join("camera.toml"),
+        camera_estimate: Default::default(),
         backends: BackendArgs::builtin(),
         seed: 0,
         dreams: 1,

@@ -7,6 +7,7 @@
 //! |---|---|
 //! | [`plan`] | `plan` |
 //! | [`extract`] | `extract` |
+//! | [`camera`] | `camera` (and `plan --camera auto`) |
 //! | [`demo`] | `demo` (and `demo --execute`) |
 //! | [`eval`] | `eval`, `execute` |
 //! | [`link`] | `send`, `watch`, `stop`, `cancel`, `ping` |
@@ -14,6 +15,7 @@
 //! | [`output`] | progress, outcome and error printing |
 
 mod args;
+mod camera;
 mod demo;
 mod eval;
 mod extract;
@@ -57,6 +59,9 @@ pub enum Command {
     Plan(plan::PlanArgs),
     /// A plan from a video made elsewhere (e.g. by Cosmos on a GPU server).
     Extract(extract::ExtractArgs),
+    /// Estimate the camera file (intrinsics, height, pitch, roll) from the scene photo itself:
+    /// the robot standing in it, and a square marker on the floor if there is one.
+    Camera(camera::CameraArgs),
     /// `plan` on a shipped example with the offline built-in backends; says where the outputs are.
     Demo(demo::DemoArgs),
     /// The closed-loop table: every scenario planned and executed on a simulated robot.
@@ -81,6 +86,7 @@ impl Command {
         let linked = match self {
             Command::Plan(a) => return plan::run(a),
             Command::Extract(a) => return extract::run(a),
+            Command::Camera(a) => return camera::run(a),
             Command::Demo(a) => return demo::run(a),
             Command::Eval(a) => return eval::run(a),
             Command::Execute(a) => return eval::execute(a),

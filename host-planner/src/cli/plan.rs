@@ -13,6 +13,7 @@ use host_planner::pipeline::from_scene::{plan_from_scene, PlanRequest};
 use host_planner::pipeline::{exit_code, ExtractOutcome};
 
 use super::args::{BackendArgs, DetectorArgs, ExtractionArgs};
+use super::camera::{command_line, estimate_to_file, EstimateArgs};
 use super::extract::load_robot_and_camera;
 use super::output::{fail, note, now_ms, print_outcome, signal_cancel_token, Progress};
 
@@ -28,9 +29,14 @@ pub struct PlanArgs {
     /// The robot file (TOML).
     #[arg(long, value_name = "ROBOT.toml")]
     pub robot: PathBuf,
-    /// The camera that took the scene image (TOML).
-    #[arg(long, value_name = "CAMERA.toml")]
+    /// The camera that took the scene image (TOML), or `auto`: estimate it from the photo first
+    /// (as `dreamtonav camera` does, with the flags under "Camera estimate"), write it to
+    /// OUT/camera.toml and record the estimate in report.json's `camera_estimate`.
+    #[arg(long, value_name = "CAMERA.toml|auto")]
     pub camera: PathBuf,
+    /// What is known of the camera, for `--camera auto`.
+    #[command(flatten, next_help_heading = "Camera estimate (with --camera auto)")]
+    pub camera_estimate: EstimateArgs,
     /// The refiner and dreamer.
     #[command(flatten)]
     pub backends: BackendArgs,
@@ -60,7 +66,26 @@ pub struct PlanArgs {
 
 /// Runs the pipeline for `a`: the outcome, or the exit code and message of the failure.
 pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
-    let (robot, camera) = load_robot_and_camera(&a.robot, &a.camera).map_err(|m| (exit_code::BAD_INPUT, m))?;
+    let auto = a.camera.as_os_str() == "auto";
+    let camera_file = if auto { a.out.join("camera.toml") } else { a.camera.clone() };
+    let estimate = if auto {
+        let est = estimate_to_file(&a.image, &a.robot, &a.camera_estimate, &a.detector.runtime, &camera_file, &command_line())?;
+        note(&format!(
+            "camera: estimated from {}: height {:.2} ± {:.2} m, pitch {:.1} ± {:.1}°, roll {:.1} ± {:.1}° ({})",
+            est.method(),
+            est.height_m,
+            est.height_sigma_m,
+            est.pitch_deg,
+            est.pitch_sigma_deg,
+            est.roll_deg,
+            est.roll_sigma_deg,
+            camera_file.display()
+        ));
+        Some(est)
+    } else {
+        None
+    };
+    let (robot, camera) = load_robot_and_camera(&a.robot, &camera_file).map_err(|m| (exit_code::BAD_INPUT, m))?;
     let detector = a.detector.config().map_err(|e| (exit_code::BAD_INPUT, e.to_string()))?;
     let e = &a.extraction;
     let mut progress = Progress::new(e.json);
@@ -71,7 +96,7 @@ pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
         prompt: &a.prompt,
         robot_file: &a.robot,
         robot: &robot,
-        camera_file: &a.camera,
+        camera_file: &camera_file,
         camera: &camera,
         refiner: a.backends.refiner(),
         dreamer: a.backends.dreamer(),
@@ -88,7 +113,27 @@ pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
         progress: &mut |stage, done, total| progress.stage(stage, done, total),
         note: &mut |text| note(text),
     };
-    plan_from_scene(request).map_err(|e| (e.exit_code(), e.to_string()))
+    let outcome = plan_from_scene(request).map_err(|e| (e.exit_code(), e.to_string()))?;
+    if let Some(est) = estimate {
+        record_estimate(&a.out.join("report.json"), &camera_file, &est)?;
+    }
+    Ok(outcome)
+}
+
+/// Adds `camera_estimate` (the estimate and the file it wrote) to a written report.json.
+fn record_estimate(report: &std::path::Path, camera_file: &std::path::Path, est: &host_planner::camera_estimate::CameraEstimate) -> Result<(), (u8, String)> {
+    let bad = |e: String| (exit_code::OUTPUT_FAILED, format!("{}: {e}", report.display()));
+    let text = std::fs::read_to_string(report).map_err(|e| bad(e.to_string()))?;
+    let mut value: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    let mut entry = serde_json::to_value(est).map_err(|e| bad(e.to_string()))?;
+    if let Some(map) = entry.as_object_mut() {
+        map.insert("camera_file".into(), serde_json::Value::String(camera_file.display().to_string()));
+        map.insert("method".into(), serde_json::Value::String(est.method().into()));
+    }
+    let Some(obj) = value.as_object_mut() else { return Err(bad("not a JSON object".into())) };
+    obj.insert("camera_estimate".into(), entry);
+    let out = serde_json::to_string_pretty(&value).map_err(|e| bad(e.to_string()))?;
+    host_planner::report::write_bytes(report, out.as_bytes()).map_err(|e| bad(e.to_string()))
 }
 
 /// Runs `dreamtonav plan`.
