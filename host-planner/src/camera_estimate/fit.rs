@@ -12,7 +12,10 @@
 //!   with σ = [`KNOWN_HEIGHT_REL_SIGMA`] of it.
 //!
 //! The covariance is `(JᵀJ)⁻¹` of the whitened residuals, scaled up by the reduced χ² when the
-//! residuals are larger than their σ says (never down).
+//! residuals are larger than their σ says (never down). With both the robot and a marker, each
+//! group's σ is then raised to its own residual RMS and the fit repeated ([`reweighted_fit`]): a
+//! robot file that describes its robot only to a pixel or two must not pull the marker's
+//! sub-pixel corners off.
 
 use nalgebra::{DMatrix, Point2, Point3, SMatrix, SVector};
 
@@ -22,9 +25,9 @@ use crate::geometry::{BodyBox, Camera, GroundPlane, GroundPose};
 use super::silhouette::{support_of_points, DIRECTIONS};
 
 /// σ of one support-function value of the silhouette, px.
-pub const SILHOUETTE_SIGMA_PX: f64 = 1.0;
+pub const SILHOUETTE_SIGMA_PX: f64 = 1.5;
 /// σ of a marker corner, px.
-pub const CORNER_SIGMA_PX: f64 = 0.5;
+pub const CORNER_SIGMA_PX: f64 = 0.2;
 /// σ of the roll prior (about 0) when only the robot is seen, rad (10°).
 pub const ROLL_PRIOR_SIGMA_RAD: f64 = 0.174_532_925_199_432_95;
 /// σ of a given height, as a fraction of it.
@@ -51,6 +54,10 @@ pub struct MountProblem<'a> {
     pub marker: Option<MarkerObservation>,
     /// A given height, m.
     pub known_height_m: Option<f64>,
+    /// σ of the silhouette's support values, px ([`SILHOUETTE_SIGMA_PX`] unless reweighted).
+    pub silhouette_sigma_px: f64,
+    /// σ of the marker's corners, px ([`CORNER_SIGMA_PX`] unless reweighted).
+    pub corner_sigma_px: f64,
 }
 
 impl MountProblem<'_> {
@@ -95,7 +102,7 @@ impl MountProblem<'_> {
             let pose = GroundPose { x_m: x[3], y_m: x[4], yaw_rad: x[5] };
             let Some(model) = self.model_support(&plane, body, &pose) else { return false };
             for k in 0..DIRECTIONS {
-                out[i] = (model[k] - measured[k]) / SILHOUETTE_SIGMA_PX;
+                out[i] = (model[k] - measured[k]) / self.silhouette_sigma_px;
                 i += 1;
             }
         }
@@ -103,8 +110,8 @@ impl MountProblem<'_> {
             let o = self.marker_index();
             for (j, c) in Self::marker_corners(m, x[o], x[o + 1], x[o + 2]).iter().enumerate() {
                 let Ok(p) = plane.pixel_from_plan(self.camera, c) else { return false };
-                out[i] = (p.x - m.corners[j].x) / CORNER_SIGMA_PX;
-                out[i + 1] = (p.y - m.corners[j].y) / CORNER_SIGMA_PX;
+                out[i] = (p.x - m.corners[j].x) / self.corner_sigma_px;
+                out[i + 1] = (p.y - m.corners[j].y) / self.corner_sigma_px;
                 i += 2;
             }
         } else {
@@ -115,6 +122,17 @@ impl MountProblem<'_> {
             out[i] = (x[0] - h) / (KNOWN_HEIGHT_REL_SIGMA * h);
         }
         true
+    }
+
+    /// The RMS of the robot's and of the marker's residuals at `x`, px (`None` for what is not
+    /// used, or outside the domain).
+    pub fn group_rms_px(&self, x: &[f64]) -> (Option<f64>, Option<f64>) {
+        let Some(r) = self.residuals_at(x) else { return (None, None) };
+        let rms = |s: &[f64], sigma: f64| (s.iter().map(|v| v * v).sum::<f64>() / s.len().max(1) as f64).sqrt() * sigma;
+        let n = if self.robot.is_some() { DIRECTIONS } else { 0 };
+        let robot = self.robot.is_some().then(|| rms(&r[..n], self.silhouette_sigma_px));
+        let marker = self.marker.is_some().then(|| rms(&r[n..n + 8], self.corner_sigma_px));
+        (robot, marker)
     }
 
     /// The residuals at `x` (whitened), or `None` outside the domain.
@@ -177,6 +195,22 @@ pub fn fit(problem: &mut MountProblem<'_>, starts: &[Vec<f64>]) -> Option<FitRes
         9 => solve::<9>(problem, starts, &cfg),
         _ => None,
     }
+}
+
+/// [`fit`], then, when both the robot and a marker are used, each group's σ raised to its
+/// residual RMS and the fit repeated from the solution (twice).
+pub fn reweighted_fit(problem: &mut MountProblem<'_>, starts: &[Vec<f64>]) -> Option<FitResult> {
+    let mut result = fit(problem, starts)?;
+    if problem.robot.is_none() || problem.marker.is_none() {
+        return Some(result);
+    }
+    for _ in 0..2 {
+        let (Some(robot), Some(marker)) = problem.group_rms_px(&result.params) else { break };
+        problem.silhouette_sigma_px = robot.max(SILHOUETTE_SIGMA_PX);
+        problem.corner_sigma_px = marker.max(CORNER_SIGMA_PX);
+        result = fit(problem, std::slice::from_ref(&result.params))?;
+    }
+    Some(result)
 }
 
 /// The 1σ ground-position error (m, RMS of the 2-D error) that a mount covariance `cov`

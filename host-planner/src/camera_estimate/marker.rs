@@ -44,6 +44,29 @@ pub struct SquareCandidate {
     pub area_px2: f64,
     /// Shortest side over longest side.
     pub side_ratio: f64,
+    /// The fraction of the quad's inner 60 % (its code area) that is light: brighter than halfway
+    /// between the quad's dark edge and the floor just outside it (a marker's white cells: a fifth
+    /// or more; a solid dark shape such as a robot's body: about 0).
+    pub light_fraction: f64,
+}
+
+impl SquareCandidate {
+    /// The centre of its corners, px.
+    pub fn centre(&self) -> Point2<f64> {
+        Point2::from(self.corners.iter().fold(Vector2::zeros(), |a, p| a + p.coords) / 4.0)
+    }
+}
+
+/// Whether the image box `b` (`x0, y0, x1, y1`, px) is a marker rather than a robot: a square
+/// candidate with a marker's light cells (a light fraction of at least 0.1) sits inside it and
+/// covers at least a fifth of it. A detector trained on robots can take a printed marker for one.
+pub fn box_holds_marker(b: Exclusion, squares: &[SquareCandidate]) -> bool {
+    let (x0, y0, x1, y1) = b;
+    let area = (x1 - x0).max(0.0) * (y1 - y0).max(0.0);
+    squares.iter().any(|q| {
+        let c = q.centre();
+        c.x >= x0 && c.x <= x1 && c.y >= y0 && c.y <= y1 && q.light_fraction >= 0.1 && q.area_px2 >= 0.2 * area
+    })
 }
 
 /// A rectangle to ignore, px: `(x0, y0, x1, y1)`.
@@ -122,7 +145,8 @@ pub fn find_squares(width: u32, height: u32, rgb: &[u8], exclude: Option<Exclusi
             })
             .map(|&i| Point2::new((i % w) as f64, (i / w) as f64))
             .collect();
-        if let Some(c) = quad_of(&boundary, pixels.len(), cfg) {
+        if let Some(mut c) = quad_of(&boundary, pixels.len(), cfg) {
+            c.light_fraction = light_fraction(&grey, w, h, &c.corners);
             let centre = c.corners.iter().fold(Vector2::zeros(), |a, p| a + p.coords) / 4.0;
             let excluded = exclude.is_some_and(|(x0, y0, x1, y1)| centre.x >= x0 && centre.x <= x1 && centre.y >= y0 && centre.y <= y1);
             let touches_border = c.corners.iter().any(|p| p.x < 1.0 || p.y < 1.0 || p.x > (w - 2) as f64 || p.y > (h - 2) as f64);
@@ -133,6 +157,45 @@ pub fn find_squares(width: u32, height: u32, rgb: &[u8], exclude: Option<Exclusi
     }
     out.sort_by(|a, b| b.area_px2.total_cmp(&a.area_px2));
     out
+}
+
+/// See [`SquareCandidate::light_fraction`]: samples on a 10 × 10 grid over the quad's inner 60 %
+/// (bilinear in its corners), its edge 4 % inside the corners, the floor 12 % outside.
+fn light_fraction(grey: &[f64], w: usize, h: usize, q: &[Point2<f64>; 4]) -> f64 {
+    let at = |p: Vector2<f64>| {
+        let (x, y) = (p.x.round(), p.y.round());
+        (x >= 0.0 && y >= 0.0 && (x as usize) < w && (y as usize) < h).then(|| grey[y as usize * w + x as usize])
+    };
+    let bilinear = |s: f64, t: f64| q[0].coords * (1.0 - s) * (1.0 - t) + q[1].coords * s * (1.0 - t) + q[2].coords * s * t + q[3].coords * (1.0 - s) * t;
+    let ring = |scale: f64| {
+        let mut v = Vec::new();
+        for k in 0..32 {
+            let u = (f64::from(k) + 0.5) / 8.0;
+            let (side, f) = ((u as usize) % 4, u.fract());
+            let (s, t) = match side {
+                0 => (f, 0.0),
+                1 => (1.0, f),
+                2 => (1.0 - f, 1.0),
+                _ => (0.0, 1.0 - f),
+            };
+            v.extend(at(bilinear(0.5, 0.5) + (bilinear(s, t) - bilinear(0.5, 0.5)) * scale));
+        }
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    let (edge, floor) = (ring(0.96), ring(1.12));
+    let mid = 0.5 * (edge + floor);
+    let mut n = 0usize;
+    let mut light = 0usize;
+    for i in 0..10 {
+        for j in 0..10 {
+            let (s, t) = (0.2 + 0.6 * (f64::from(i) + 0.5) / 10.0, 0.2 + 0.6 * (f64::from(j) + 0.5) / 10.0);
+            if let Some(g) = at(bilinear(s, t)) {
+                n += 1;
+                light += usize::from(g > mid);
+            }
+        }
+    }
+    light as f64 / n.max(1) as f64
 }
 
 fn cross(o: &Point2<f64>, a: &Point2<f64>, b: &Point2<f64>) -> f64 {
@@ -212,7 +275,7 @@ fn quad_of(boundary: &[Point2<f64>], pixel_count: usize, cfg: &MarkerConfig) -> 
     if lo < cfg.min_side_px || side_ratio < cfg.min_side_ratio {
         return None;
     }
-    Some(SquareCandidate { corners, area_px2: polygon_area(&corners), side_ratio })
+    Some(SquareCandidate { corners, area_px2: polygon_area(&corners), side_ratio, light_fraction: 0.0 })
 }
 
 /// Sub-pixel corners: a line per side through the boundary pixels near it, moved half a pixel
@@ -283,7 +346,7 @@ mod tests {
                 for sy in 0..4 {
                     for sx in 0..4 {
                         let (fx, fy) = (f64::from(x) - 0.375 + 0.25 * f64::from(sx), f64::from(y) - 0.375 + 0.25 * f64::from(sy));
-                        acc += if inside(fx, fy, 1.0) && !inside(fx, fy, inner) { 20.0 } else { 200.0 };
+                        acc += if inside(fx, fy, 1.0) && !(inner > 0.0 && inside(fx, fy, inner)) { 20.0 } else { 200.0 };
                     }
                 }
                 let v = (acc / 16.0).round() as u8;
@@ -311,6 +374,14 @@ mod tests {
         let q = [Point2::new(100.0, 80.0), Point2::new(190.0, 80.0), Point2::new(190.0, 150.0), Point2::new(100.0, 150.0)];
         let img = image_with_quad(320, 200, &q, 0.6);
         assert!(find_squares(320, 200, &img, Some((90.0, 70.0, 200.0, 160.0)), &MarkerConfig::default()).is_empty());
+        // The ring is a marker; a box around it holds one, a box elsewhere does not.
+        let found = find_squares(320, 200, &img, None, &MarkerConfig::default());
+        assert!(found[0].light_fraction > 0.2, "{}", found[0].light_fraction);
+        assert!(box_holds_marker((95.0, 75.0, 195.0, 155.0), &found));
+        assert!(!box_holds_marker((200.0, 75.0, 300.0, 155.0), &found));
+        // A solid dark quad (a robot's dark body) is not a marker.
+        let solid = find_squares(320, 200, &image_with_quad(320, 200, &q, 0.0), None, &MarkerConfig::default());
+        assert!(solid[0].light_fraction < 0.05 && !box_holds_marker((95.0, 75.0, 195.0, 155.0), &solid), "{}", solid[0].light_fraction);
         // A thin line.
         let line = [Point2::new(20.0, 100.0), Point2::new(300.0, 100.0), Point2::new(300.0, 103.0), Point2::new(20.0, 103.0)];
         let img = image_with_quad(320, 200, &line, 0.0);

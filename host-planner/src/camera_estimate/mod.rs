@@ -62,9 +62,9 @@ pub const MAX_MARKER_RMS_PX: f64 = 2.0;
 /// Smallest elevation of the line of sight above the marker's plane, degrees.
 pub const MIN_MARKER_ELEVATION_DEG: f64 = 12.0;
 /// Largest 1σ of the pitch that is still written, degrees.
-pub const MAX_PITCH_SIGMA_DEG: f64 = 5.0;
+pub const MAX_PITCH_SIGMA_DEG: f64 = 3.0;
 /// Largest 1σ of the height that is still written, as a fraction of it.
-pub const MAX_HEIGHT_SIGMA_REL: f64 = 0.25;
+pub const MAX_HEIGHT_SIGMA_REL: f64 = 0.10;
 /// Largest offset of the silhouette's box from the detection box, as a fraction of its size.
 pub const MAX_SILHOUETTE_OFFSET: f64 = 0.2;
 
@@ -410,6 +410,8 @@ pub fn estimate_camera(req: &EstimateRequest<'_>) -> Result<CameraEstimate, Came
         robot: robot.as_ref().map(|(b, _, s)| (*b, s.support_px)),
         marker: None,
         known_height_m: req.known_height_m,
+        silhouette_sigma_px: fit::SILHOUETTE_SIGMA_PX,
+        corner_sigma_px: fit::CORNER_SIGMA_PX,
     };
     let mut starts: Vec<(f64, Vec<f64>)> = Vec::new();
     for m in &mount_starts {
@@ -447,17 +449,14 @@ pub fn estimate_camera(req: &EstimateRequest<'_>) -> Result<CameraEstimate, Came
         }
     }
     let n_starts = chosen.len().max(1);
-    let result = fit::fit(&mut problem, &chosen).ok_or(CameraEstimateError::NoConvergence { starts: n_starts })?;
+    let result = fit::reweighted_fit(&mut problem, &chosen).ok_or(CameraEstimateError::NoConvergence { starts: n_starts })?;
     let x = &result.params;
     let (height_m, pitch, roll) = (x[0], x[1], x[2]);
     if !(height_m > 0.0 && height_m <= 100.0 && (0.0..=std::f64::consts::FRAC_PI_2).contains(&pitch) && roll.abs() <= std::f64::consts::FRAC_PI_4) {
         return Err(CameraEstimateError::OutOfRange { height_m, pitch_deg: pitch.to_degrees(), roll_deg: roll.to_degrees() });
     }
-    let r = problem.residuals_at(x).ok_or(CameraEstimateError::NoConvergence { starts: n_starts })?;
-    let rms = |s: &[f64], sigma: f64| (s.iter().map(|v| v * v).sum::<f64>() / s.len().max(1) as f64).sqrt() * sigma;
-    let n_robot = if robot.is_some() { silhouette::DIRECTIONS } else { 0 };
-    let robot_rms = rms(&r[..n_robot], fit::SILHOUETTE_SIGMA_PX);
-    let marker_rms = rms(&r[n_robot..n_robot + if marker.is_some() { 8 } else { 0 }], fit::CORNER_SIGMA_PX);
+    let (robot_rms, marker_rms) = problem.group_rms_px(x);
+    let (robot_rms, marker_rms) = (robot_rms.unwrap_or(0.0), marker_rms.unwrap_or(0.0));
     if robot.is_some() && robot_rms > MAX_ROBOT_RMS_PX {
         return Err(CameraEstimateError::ResidualTooLarge {
             what: "robot's silhouette",

@@ -12,6 +12,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use host_planner::camera_estimate::marker::{box_holds_marker, find_squares, MarkerConfig};
 use host_planner::camera_estimate::{estimate_camera, CameraEstimate, EstimateRequest, FocalHint};
 use host_planner::detect::track::classes_for_kind;
 use host_planner::detect::{Detector, DetectorConfig, ExecutionProvider};
@@ -44,6 +45,9 @@ pub struct EstimateArgs {
     /// The robot's box in the photo, `X0,Y0,X1,Y1` px, instead of running the detector.
     #[arg(long = "box", value_name = "X0,Y0,X1,Y1", value_parser = parse_box)]
     pub robot_box: Option<BoundingBox>,
+    /// Estimate from the marker alone (the robot is not looked for; needs --marker-size-m).
+    #[arg(long, requires = "marker_size_m", conflicts_with = "robot_box")]
+    pub no_robot: bool,
 }
 
 impl EstimateArgs {
@@ -88,7 +92,8 @@ pub struct CameraArgs {
     pub model: ModelArgs,
 }
 
-/// The robot's best detection of its class in the photo.
+/// The robot's best detection of its class in the photo that is not a floor marker (a detector
+/// trained on robots can take a printed marker for one).
 fn detect_robot(frame: &host_planner::video::Frame, robot: &RobotConfig, model: &ModelArgs) -> Result<Option<BoundingBox>, (u8, String)> {
     let mut cfg = DetectorConfig::new(resolve_model(&model.model));
     cfg.onnxruntime = model.onnxruntime.clone();
@@ -97,9 +102,11 @@ fn detect_robot(frame: &host_planner::video::Frame, robot: &RobotConfig, model: 
     let mut detector = Detector::new(&cfg).map_err(|e| (exit_code::MISSING_DEPENDENCY, format!("{e} (or give the robot's box with --box X0,Y0,X1,Y1)")))?;
     let found = detector.detect(frame).map_err(|e| (exit_code::INTERNAL, e.to_string()))?;
     let classes = classes_for_kind(robot.kind);
+    let squares = find_squares(frame.width, frame.height, &frame.data, None, &MarkerConfig::default());
     Ok(found
         .iter()
         .filter(|d| classes.contains(&d.class_name.as_str()))
+        .filter(|d| !box_holds_marker((f64::from(d.bbox.x0), f64::from(d.bbox.y0), f64::from(d.bbox.x1), f64::from(d.bbox.y1)), &squares))
         .max_by(|a, b| a.score.total_cmp(&b.score))
         .map(|d| BoundingBox { u_min_px: f64::from(d.bbox.x0), v_min_px: f64::from(d.bbox.y0), u_max_px: f64::from(d.bbox.x1), v_max_px: f64::from(d.bbox.y1) }))
 }
@@ -111,6 +118,7 @@ pub fn estimate_to_file(image: &Path, robot_file: &Path, known: &EstimateArgs, m
     let frame = host_planner::video::read_image(image).map_err(|e| (exit_code::BAD_INPUT, e.to_string()))?;
     let bytes = std::fs::read(image).map_err(|e| (exit_code::BAD_INPUT, format!("{}: {e}", image.display())))?;
     let robot_box = match known.robot_box {
+        _ if known.no_robot => None,
         Some(b) => Some(b),
         None => detect_robot(&frame, &robot, model)?,
     };
