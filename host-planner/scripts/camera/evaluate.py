@@ -2,8 +2,9 @@
 
     python3 host-planner/scripts/camera/evaluate.py --scenes /tmp/camera-scenes [--bin target/debug/dreamtonav] [--out DIR]
 
-For each scene it runs the estimate with the exact horizontal FOV (the detector finds the robot):
-``robot`` (the robot alone), and on the scenes with a marker ``marker`` (the marker alone,
+For each scene it runs the estimate with the exact horizontal FOV: ``robot`` (the robot alone, found
+by the detector), ``robot, render box`` (the robot alone, its box the render's visible pixels: the
+estimate without the detector's misses and box errors), and on the scenes with a marker ``marker`` (the marker alone,
 ``--no-robot``) and ``robot+marker`` (the joint fit). Errors: estimate minus truth for pitch (degrees) and height (% of
 the true height above the floor); the ground-position error is the distance between where the
 true and the estimated camera put the ground point seen at the same pixel: the robot's own
@@ -40,6 +41,8 @@ def run(binary: str, scene_dir: str, truth: dict, mode: str, out_dir: str):
         args += ["--marker-size-m", str(truth["marker"]["side_m"])]
     if mode == "marker":
         args += ["--no-robot"]
+    if mode == "robot, render box":
+        args += ["--box", ",".join(f"{v:.1f}" for v in truth["robot"]["box_px"])]
     p = subprocess.run(args, capture_output=True, text=True, cwd=ROOT)
     try:
         res = json.loads(p.stdout.strip().splitlines()[-1])
@@ -77,7 +80,7 @@ def main() -> None:
     for path in sorted(glob.glob(os.path.join(a.scenes, "scene_*.json"))):
         truth = json.load(open(path))
         cam = truth["camera"]
-        modes = ["robot"] + (["marker", "robot+marker"] if truth["marker"] else [])
+        modes = ["robot", "robot, render box"] + (["marker", "robot+marker"] if truth["marker"] else [])
         for mode in modes:
             res = run(a.bin, a.scenes, truth, mode, out_dir)
             row = dict(scene=truth["image"], mode=mode, robot=truth["robot"]["model"], band=truth["robot"]["band"],
@@ -86,7 +89,7 @@ def main() -> None:
                 e = res["estimate"]
                 est_cam = dict(cam, fx=e["f_px"], fy=e["f_px"], cx=e["cx"], cy=e["cy"], height_m=e["height_m"],
                                pitch_deg=e["pitch_deg"], roll_deg=e["roll_deg"])
-                row.update(dpitch=e["pitch_deg"] - cam["pitch_deg"], dh_pct=100 * (e["height_m"] / cam["height_m"] - 1),
+                row.update(robot_used=e["robot"] is not None, dpitch=e["pitch_deg"] - cam["pitch_deg"], dh_pct=100 * (e["height_m"] / cam["height_m"] - 1),
                            droll=e["roll_deg"] - cam["roll_deg"], sig_pitch=e["pitch_sigma_deg"],
                            sig_h_pct=100 * e["height_sigma_m"] / e["height_m"],
                            g_robot=ground_error(cam, est_cam, truth["robot"]["x_m"], truth["robot"]["y_m"]),
@@ -96,13 +99,13 @@ def main() -> None:
             rows.append(row)
             status = (f"pitch {row['dpitch']:+.2f}° (σ {row['sig_pitch']:.2f}), height {row['dh_pct']:+.1f} % (σ {row['sig_h_pct']:.1f}), "
                       f"ground @robot {row['g_robot'] if row['g_robot'] is None else round(row['g_robot'], 3)} m") if row["ok"] else f"refused: {row['error'][:160]}"
-            print(f"{row['scene']} {mode:13s} h {row['h']:.2f} p {row['pitch']:.1f} fov {row['fov']:.0f} {row['robot']:5s} {row['band']:6s}: {status}", flush=True)
+            print(f"{row['scene']} {mode:17s} h {row['h']:.2f} p {row['pitch']:.1f} fov {row['fov']:.0f} {row['robot']:5s} {row['band']:6s}: {status}", flush=True)
     json.dump(rows, open(os.path.join(out_dir, "results.json"), "w"), indent=1)
-    goals = {"robot": (1.5, 5.0), "marker": (0.5, 2.0), "robot+marker": (0.5, 2.0)}
-    print("\n| estimate | scenes | refused | |pitch err| ° median / p90 / max | |height err| % median / p90 / max | "
+    goals = {"robot": (1.5, 5.0), "robot, render box": (1.5, 5.0), "marker": (0.5, 2.0), "robot+marker": (0.5, 2.0)}
+    print("\n| estimate | scenes | refused | robot not found | |pitch err| ° median / p90 / max | |height err| % median / p90 / max | "
           "within goal (pitch, height) | ground err at robot, m median / p90 / max | at 2 m | at 4 m |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for mode in ["robot", "marker", "robot+marker"]:
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for mode in ["robot", "robot, render box", "marker", "robot+marker"]:
         rs = [r for r in rows if r["mode"] == mode]
         ok = [r for r in rs if r["ok"]]
         if not rs:
@@ -111,16 +114,17 @@ def main() -> None:
         within = sum(1 for r in ok if abs(r["dpitch"]) <= gp and abs(r["dh_pct"]) <= gh)
         sp, sh = stats([r["dpitch"] for r in ok]), stats([r["dh_pct"] for r in ok])
         g0, g2, g4 = stats([r["g_robot"] for r in ok]), stats([r["g2"] for r in ok]), stats([r["g4"] for r in ok])
-        print(f"| {mode} | {len(rs)} | {len(rs) - len(ok)} | {' / '.join(sp)} | {' / '.join(sh)} | {within}/{len(ok)} (≤ {gp}°, ≤ {gh} %) | "
+        missed = sum(1 for r in rs if ("detector found no" in r.get("error", "")) or (r["ok"] and mode == "robot+marker" and not r["robot_used"]))
+        print(f"| {mode} | {len(rs)} | {len(rs) - len(ok)} | {missed if mode != 'marker' else '–'} | {' / '.join(sp)} | {' / '.join(sh)} | {within}/{len(ok)} (≤ {gp}°, ≤ {gh} %) | "
               f"{' / '.join(g0)} | {' / '.join(g2)} | {' / '.join(g4)} |")
-    print("\nRobot alone, by robot and distance band (|pitch err| ° / |height err| %, medians):\n")
+    print("\nRobot alone (render box), by robot and distance band (|pitch err| ° / |height err| %, medians; estimated/scenes):\n")
     print("| robot | near | middle | far |")
     print("|---|---|---|---|")
     for model in ["husky", "a1"]:
         cells = []
         for band in ["near", "middle", "far"]:
-            ok = [r for r in rows if r["mode"] == "robot" and r["ok"] and r["robot"] == model and r["band"] == band]
-            n = len([r for r in rows if r["mode"] == "robot" and r["robot"] == model and r["band"] == band])
+            ok = [r for r in rows if r["mode"] == "robot, render box" and r["ok"] and r["robot"] == model and r["band"] == band]
+            n = len([r for r in rows if r["mode"] == "robot, render box" and r["robot"] == model and r["band"] == band])
             cells.append(f"{np.median([abs(r['dpitch']) for r in ok]):.2f} / {np.median([abs(r['dh_pct']) for r in ok]):.1f} ({len(ok)}/{n})" if ok else f"– (0/{n})")
         print(f"| {model} | " + " | ".join(cells) + " |")
 

@@ -432,19 +432,28 @@ pub fn estimate_camera(req: &EstimateRequest<'_>) -> Result<CameraEstimate, Came
             let d = ground[0].coords - centre;
             x.extend([centre.x, centre.y, d.y.atan2(d.x)]);
         }
-        let cost = problem.residuals_at(&x).map_or(f64::INFINITY, |r| r.iter().map(|v| v * v).sum());
-        if cost.is_finite() {
-            starts.push((cost, x));
+        // The box fit's heading can be a local minimum of the silhouette's: try it every 45°.
+        let turns = if robot.is_some() { 8 } else { 1 };
+        for k in 0..turns {
+            let mut xk = x.clone();
+            if robot.is_some() {
+                xk[5] += f64::from(k) * std::f64::consts::FRAC_PI_4;
+            }
+            let cost = problem.residuals_at(&xk).map_or(f64::INFINITY, |r| r.iter().map(|v| v * v).sum());
+            if cost.is_finite() {
+                starts.push((cost, xk));
+            }
         }
     }
     starts.sort_by(|a, b| a.0.total_cmp(&b.0));
     // The best few distinct starts.
     let mut chosen: Vec<Vec<f64>> = Vec::new();
     for (_, x) in &starts {
-        if chosen.len() >= 6 {
+        if chosen.len() >= 8 {
             break;
         }
-        if chosen.iter().all(|c| (c[1] - x[1]).abs() > 0.05 || (c[0] / x[0]).ln().abs() > 0.15) {
+        let turned = |c: &[f64]| robot.is_some() && crate::geometry::ground_pose::wrap_angle(c[5] - x[5]).abs() > 0.3;
+        if chosen.iter().all(|c| (c[1] - x[1]).abs() > 0.05 || (c[0] / x[0]).ln().abs() > 0.15 || turned(c)) {
             chosen.push(x.clone());
         }
     }
