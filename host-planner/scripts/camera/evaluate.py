@@ -102,7 +102,7 @@ def main() -> None:
             print(f"{row['scene']} {mode:17s} h {row['h']:.2f} p {row['pitch']:.1f} fov {row['fov']:.0f} {row['robot']:5s} {row['band']:6s}: {status}", flush=True)
     json.dump(rows, open(os.path.join(out_dir, "results.json"), "w"), indent=1)
     goals = {"robot": (1.5, 5.0), "robot, render box": (1.5, 5.0), "marker": (0.5, 2.0), "robot+marker": (0.5, 2.0)}
-    print("\n| estimate | scenes | refused | robot not found | |pitch err| ° median / p90 / max | |height err| % median / p90 / max | "
+    print("\n| estimate | scenes | refused | robot not found | pitch error ° (abs.) median / p90 / max | height error % (abs.) median / p90 / max | "
           "within goal (pitch, height) | ground err at robot, m median / p90 / max | at 2 m | at 4 m |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for mode in ["robot", "robot, render box", "marker", "robot+marker"]:
@@ -117,7 +117,7 @@ def main() -> None:
         missed = sum(1 for r in rs if ("detector found no" in r.get("error", "")) or (r["ok"] and mode == "robot+marker" and not r["robot_used"]))
         print(f"| {mode} | {len(rs)} | {len(rs) - len(ok)} | {missed if mode != 'marker' else '–'} | {' / '.join(sp)} | {' / '.join(sh)} | {within}/{len(ok)} (≤ {gp}°, ≤ {gh} %) | "
               f"{' / '.join(g0)} | {' / '.join(g2)} | {' / '.join(g4)} |")
-    print("\nRobot alone (render box), by robot and distance band (|pitch err| ° / |height err| %, medians; estimated/scenes):\n")
+    print("\nRobot alone (render box), by robot and distance band (absolute pitch error ° / height error %, medians; estimated/scenes):\n")
     print("| robot | near | middle | far |")
     print("|---|---|---|---|")
     for model in ["husky", "a1"]:
