@@ -8,6 +8,8 @@
 //! visible pixels), so the test needs no detector; `dreamtonav camera` itself runs once with
 //! `--box` and once on a refusal.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::path::{Path, PathBuf};
 
 use host_planner::camera_estimate::{estimate_camera, CameraEstimate, CameraEstimateError, EstimateRequest, FocalHint};

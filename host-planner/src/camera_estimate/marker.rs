@@ -265,7 +265,7 @@ fn quad_of(boundary: &[Point2<f64>], pixel_count: usize, cfg: &MarkerConfig) -> 
     let rough = [hull[a], hull[b], hull[c], hull[d]];
     let hull_area = polygon_area(&hull);
     let quad_area = polygon_area(&rough);
-    if !(quad_area >= cfg.min_quad_fill * hull_area) || (pixel_count as f64) < 0.2 * quad_area {
+    if quad_area < cfg.min_quad_fill * hull_area || quad_area.is_nan() || (pixel_count as f64) < 0.2 * quad_area {
         return None;
     }
     let corners = refine(&rough, boundary).unwrap_or(rough);

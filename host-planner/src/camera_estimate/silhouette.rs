@@ -97,11 +97,11 @@ pub fn silhouette(width: u32, height: u32, rgb: &[u8], detection: &BoundingBox) 
     by_grey.sort_by(|a, b| (a[0] + a[1] + a[2]).total_cmp(&(b[0] + b[1] + b[2])));
     let mut centres: Vec<[f64; 3]> = (0..CLUSTERS).map(|k| by_grey[(by_grey.len() - 1) * (2 * k + 1) / (2 * CLUSTERS)]).collect();
     for _ in 0..8 {
-        let mut sums = vec![([0.0; 3], 0usize); CLUSTERS];
+        let mut sums = [([0.0; 3], 0usize); CLUSTERS];
         for c in &ring {
             let k = (0..CLUSTERS).min_by(|&a, &b| dist2(*c, centres[a]).total_cmp(&dist2(*c, centres[b]))).unwrap_or(0);
-            for i in 0..3 {
-                sums[k].0[i] += c[i];
+            for (acc, v) in sums[k].0.iter_mut().zip(c) {
+                *acc += v;
             }
             sums[k].1 += 1;
         }

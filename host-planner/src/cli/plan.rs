@@ -34,9 +34,9 @@ pub struct PlanArgs {
     /// OUT/camera.toml and record the estimate in report.json's `camera_estimate`.
     #[arg(long, value_name = "CAMERA.toml|auto")]
     pub camera: PathBuf,
-    /// What is known of the camera, for `--camera auto`.
+    /// What is known of the camera, for `--camera auto` (boxed: `Command`'s variants stay small).
     #[command(flatten, next_help_heading = "Camera estimate (with --camera auto)")]
-    pub camera_estimate: EstimateArgs,
+    pub camera_estimate: Box<EstimateArgs>,
     /// The refiner and dreamer.
     #[command(flatten)]
     pub backends: BackendArgs,
