@@ -2,8 +2,8 @@
 //!
 //! In: an RGB image and the robot's detection box (pixels). Out: a [`Silhouette`]: the boundary
 //! pixels of what differs from the floor around the box, and its support function
-//! `h(θ) = max_p (p · (cos θ, sin θ))` at [`DIRECTIONS`] evenly spaced directions (pixels, the
-//! pixel's own extent included).
+//! `h(θ) = max_p (p · (cos θ, sin θ))` at [`DIRECTIONS`] evenly spaced directions (pixels, over the
+//! mask pixels' centres; see [`SUPPORT_EXTENT`]).
 //!
 //! Why the support function: the convex hull of a rigid robot's silhouette is the hull of its
 //! outline's projected points, whatever the robot's shape, and the support function of a convex
@@ -25,6 +25,12 @@ pub const DIRECTIONS: usize = 16;
 pub const RING_MARGIN: f64 = 0.15;
 /// Floor colour clusters.
 pub const CLUSTERS: usize = 4;
+/// How far past a mask pixel's centre its edge is taken to lie, px (times `|cos θ| + |sin θ|`).
+/// 0: an edge pixel enters the mask when the robot covers only part of it (anti-aliasing, JPEG),
+/// so on average its centre, not its outer side, is at the edge. Measured on the seed-24 scenes of
+/// `scripts/camera/make_scenes.py` (robot alone, the render's box): with a whole pixel's extent
+/// (0.5) 11 of 22 estimates met the goal, with 0 15 of 21, with −0.3 15 of 21.
+pub const SUPPORT_EXTENT: f64 = 0.0;
 /// Smallest colour distance that counts as "not floor" (RGB Euclidean, 0–441).
 pub const MIN_THRESHOLD: f64 = 28.0;
 
@@ -168,9 +174,8 @@ pub fn silhouette(width: u32, height: u32, rgb: &[u8], detection: &BoundingBox) 
     };
     let mut support = support_of_points(coords());
     for (k, s) in support.iter_mut().enumerate() {
-        // A pixel is a unit square around its centre.
         let (c, sn) = direction(k);
-        *s += 0.5 * (c.abs() + sn.abs());
+        *s += SUPPORT_EXTENT * (c.abs() + sn.abs());
     }
     let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
     for (x, y) in coords() {
@@ -203,9 +208,10 @@ mod tests {
         let s = silhouette(w, h, &img, &det).unwrap();
         assert_eq!(s.pixels, 1600);
         assert_eq!(s.bbox, BoundingBox { u_min_px: 59.5, v_min_px: 49.5, u_max_px: 99.5, v_max_px: 89.5 });
-        // Direction 0 is +x: the right edge; direction 2 (45°) the corner (99.5, 89.5)·(1,1)/√2.
-        assert!((s.support_px[0] - 99.5).abs() < 1e-9);
-        assert!((s.support_px[2] - (99.0 + 89.0) / 2f64.sqrt() - 0.5 * 2f64.sqrt()).abs() < 1e-9);
+        // Direction 0 is +x: the rightmost pixel centre; direction 2 (45°) the corner pixel's
+        // centre (99, 89)·(1,1)/√2.
+        assert!((s.support_px[0] - 99.0).abs() < 1e-9);
+        assert!((s.support_px[2] - (99.0 + 89.0) / 2f64.sqrt()).abs() < 1e-9);
     }
 
     #[test]
