@@ -471,7 +471,11 @@ pub fn estimate_camera(req: &EstimateRequest<'_>) -> Result<CameraEstimate, Came
             what: "robot's silhouette",
             rms_px: robot_rms,
             max_px: MAX_ROBOT_RMS_PX,
-            hint: "the robot file may not describe this robot, the field of view may be wrong, or something overlaps the robot; check --robot and --hfov-deg, or add a marker",
+            hint: if marker.is_some() {
+                "the robot and the marker disagree (the robot's box or outline is off, or the marker's size is wrong); check --robot and --marker-size-m, or use the marker alone (--no-robot)"
+            } else {
+                "the robot file may not describe this robot, the field of view may be wrong, or something overlaps the robot; check --robot and --hfov-deg, or add a marker"
+            },
         });
     }
     if marker.is_some() && marker_rms > MAX_MARKER_RMS_PX {
