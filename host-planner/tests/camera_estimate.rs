@@ -188,3 +188,44 @@ fn the_command_writes_a_camera_file_plan_takes_and_refuses_with_exit_3() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `plan --camera auto` on a shipped example: the camera is estimated first into OUT/camera.toml
+/// and recorded in report.json. The plan itself needs ffmpeg, the shipped model and ONNX Runtime:
+/// without one the test prints "SKIPPED: ..." and passes.
+#[test]
+fn plan_camera_auto_estimates_first_and_records_it() {
+    let model = host_planner::pipeline::resolve_model(Path::new(host_planner::detect::SHIPPED_MODEL));
+    let missing: Vec<&str> = [
+        (!host_planner::video::ffmpeg_available()).then_some("ffmpeg"),
+        (!model.exists()).then_some("the shipped detector model"),
+        (!host_planner::detect::onnxruntime_available()).then_some("ONNX Runtime (pip install onnxruntime==1.31.1)"),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if !missing.is_empty() {
+        println!("SKIPPED: plan --camera auto needs {}", missing.join(", "));
+        return;
+    }
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/ugv-red-blue");
+    let out = std::env::temp_dir().join(format!("dtn-camera-auto-{}", std::process::id()));
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_dreamtonav"))
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .args(["plan", "--image"])
+        .arg(example.join("scene.png"))
+        .args(["--prompt", "drive to the blue box", "--robot"])
+        .arg(example.join("robot.toml"))
+        .args(["--camera", "auto", "--hfov-deg", "64.979", "--no-video", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cfg = hw_config::CameraConfig::load(out.join("camera.toml")).unwrap();
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let est = &report["camera_estimate"];
+    // The example's exact camera: 1.6 m, 35° down.
+    assert!((est["height_m"].as_f64().unwrap() / 1.6 - 1.0).abs() < 0.05 && (est["pitch_deg"].as_f64().unwrap() - 35.0).abs() < 1.5, "{est}");
+    assert!((cfg.mount.pitch_deg - est["pitch_deg"].as_f64().unwrap()).abs() < 1e-3);
+    assert!(est["camera_file"].as_str().unwrap().ends_with("camera.toml") && est["pitch_sigma_deg"].as_f64().unwrap() > 0.0);
+    let _ = std::fs::remove_dir_all(&out);
+}
