@@ -122,6 +122,9 @@ pub fn estimate_to_file(image: &Path, robot_file: &Path, known: &EstimateArgs, m
         Some(b) => Some(b),
         None => detect_robot(&frame, &robot, model)?,
     };
+    if robot_box.is_none() && !known.no_robot && known.marker_size_m.is_some() {
+        super::output::note(&format!("camera: the detector found no {} in {}: the marker alone is used", classes_for_kind(robot.kind).join("/"), image.display()));
+    }
     if robot_box.is_none() && known.marker_size_m.is_none() {
         return Err((
             exit_code::BAD_INPUT,
