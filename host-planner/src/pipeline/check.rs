@@ -60,6 +60,7 @@ pub fn check(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: 
                 // dream check's gaps count it as missing.
                 measured: p.flag == crate::trajectory::PointFlag::Measured && detected,
                 fit_rms_px: p.fit_rms_px,
+                box_diag_px: obs.and_then(|o| o.bbox).filter(|_| detected).map(|b| (b.u_max_px - b.u_min_px).hypot(b.v_max_px - b.v_min_px)),
                 size_ratio,
                 camera_held,
                 camera_rms_px,
@@ -76,6 +77,7 @@ pub fn check(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: 
         obstacles: &req.expect.obstacles,
         require_rest: req.expect.require_rest,
         objects: &objects,
+        has_outline: req.robot.body.outline_m.is_some(),
     };
     verify(&evidence, &req.expect.thresholds)
 }

@@ -37,6 +37,8 @@ pub struct FrameEvidence {
     pub measured: bool,
     /// The pose fit's edge RMS, px.
     pub fit_rms_px: Option<f64>,
+    /// The detected box's diagonal, px (the residual's bound grows with the robot's image size).
+    pub box_diag_px: Option<f64>,
     /// The detected box's height over the height of the robot's body box projected at the
     /// fitted pose (1 for a robot of the robot file's size).
     pub size_ratio: Option<f64>,
@@ -138,8 +140,16 @@ pub struct Thresholds {
     pub min_detected_fraction: f64,
     /// Longest run of frames without a detection, s (default 1.0 s).
     pub max_gap_s: f64,
-    /// Largest 90th-percentile pose-fit residual, px (default 12 px).
+    /// Largest 90th-percentile pose-fit residual, px: at least this (default 12 px) …
     pub max_fit_rms_p90_px: f64,
+    /// … or this fraction of the median detected box diagonal when the robot file has an
+    /// outline (default 0.05) …
+    pub max_fit_rms_fraction_outline: f64,
+    /// … or this fraction when it has only a body box (default 0.10: a tape-measured box is not
+    /// the robot's silhouette, and the mismatch grows with the robot's size in the image; set
+    /// from the unseen-style clip set of #25, 4–10 % there for real-size robots, so those clips
+    /// are not held out for this bound).
+    pub max_fit_rms_fraction_box: f64,
     /// Speed, yaw rate and acceleration may exceed the robot's limits by this factor (default
     /// 1.5: the extraction is noisy, and the speed profile caps the plan to the limits anyway).
     pub limit_margin: f64,
@@ -184,6 +194,8 @@ impl Default for Thresholds {
             min_detected_fraction: 0.6,
             max_gap_s: 1.0,
             max_fit_rms_p90_px: 12.0,
+            max_fit_rms_fraction_outline: 0.05,
+            max_fit_rms_fraction_box: 0.10,
             limit_margin: 1.5,
             accel_margin: 3.0,
             rate_window_s: 0.5,
@@ -260,6 +272,8 @@ pub struct Evidence<'a> {
     pub require_rest: bool,
     /// The known objects found again in the last frame (empty: not checked).
     pub objects: &'a [ObjectEvidence],
+    /// Whether the pose fit used the robot's outline (else its body box only).
+    pub has_outline: bool,
 }
 
 /// Which rule a check applies.
@@ -439,13 +453,19 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
     ));
     let mut fits: Vec<f64> = f.iter().filter_map(|x| x.fit_rms_px).filter(|v| v.is_finite()).collect();
     if let Some(p90) = percentile(&mut fits, 0.9) {
+        let mut diags: Vec<f64> = f.iter().filter(|x| x.detected).filter_map(|x| x.box_diag_px).filter(|v| v.is_finite() && *v > 0.0).collect();
+        let (fraction, model) = if e.has_outline { (th.max_fit_rms_fraction_outline, "outline") } else { (th.max_fit_rms_fraction_box, "body box") };
+        let (bound, why) = match percentile(&mut diags, 0.5) {
+            Some(d) if fraction * d > th.max_fit_rms_p90_px => (fraction * d, format!("{:.0} % of the {d:.0} px box diagonal, the robot file's {model}", fraction * 100.0)),
+            _ => (th.max_fit_rms_p90_px, "the floor".to_string()),
+        };
         checks.push(check(
             CheckKind::FitResidual,
             p90,
-            th.max_fit_rms_p90_px,
+            bound,
             "px",
-            p90 <= th.max_fit_rms_p90_px,
-            format!("pose-fit residual, 90th percentile {p90:.1} px (at most {:.1} px)", th.max_fit_rms_p90_px),
+            p90 <= bound,
+            format!("pose-fit residual, 90th percentile {p90:.1} px (at most {bound:.1} px: {why})"),
         ));
     }
 
@@ -715,6 +735,7 @@ mod tests {
                     detected: true,
                     measured: true,
                     fit_rms_px: Some(2.0),
+                    box_diag_px: Some(120.0),
                     size_ratio: Some(1.0 + 0.02 * ((i % 5) as f64 - 2.0)),
                     camera_held: true,
                     camera_rms_px: Some(0.8),
@@ -724,7 +745,29 @@ mod tests {
     }
 
     fn run(frames: &[FrameEvidence], goal: Option<GoalRegion>, obstacles: &[Footprint]) -> Verification {
-        verify(&Evidence { frames, limits: LIMITS, half_width_m: 0.22, goal, obstacles, require_rest: true, objects: &[] }, &Thresholds::default())
+        verify(&Evidence { frames, limits: LIMITS, half_width_m: 0.22, goal, obstacles, require_rest: true, objects: &[], has_outline: true }, &Thresholds::default())
+    }
+
+    #[test]
+    fn the_fit_residual_bound_grows_with_the_box_and_more_for_a_body_box_only() {
+        let mut frames = good();
+        for f in &mut frames {
+            f.fit_rms_px = Some(25.0);
+            f.box_diag_px = Some(300.0);
+        }
+        let run_with = |has_outline: bool| {
+            verify(&Evidence { frames: &frames, limits: LIMITS, half_width_m: 0.22, goal: None, obstacles: &[], require_rest: true, objects: &[], has_outline }, &Thresholds::default())
+        };
+        // A body box only: 10 % of 300 px = 30 px ≥ 25 px.
+        assert!(run_with(false).passed, "{}", run_with(false).summary());
+        // With an outline: 5 % of 300 px = 15 px < 25 px.
+        assert_eq!(failed(&run_with(true)), [CheckKind::FitResidual]);
+        // A small robot: the 12 px floor.
+        for f in &mut frames {
+            f.fit_rms_px = Some(13.0);
+            f.box_diag_px = Some(60.0);
+        }
+        assert_eq!(failed(&run_with(false)), [CheckKind::FitResidual]);
     }
 
     #[test]
@@ -732,7 +775,7 @@ mod tests {
         let frames = good();
         let ev = |name: &str, shift_m: Option<f64>, hidden: bool| ObjectEvidence { name: name.into(), shift_m, hidden };
         let judge = |objects: &[ObjectEvidence]| {
-            verify(&Evidence { frames: &frames, limits: LIMITS, half_width_m: 0.22, goal: None, obstacles: &[], require_rest: true, objects }, &Thresholds::default())
+            verify(&Evidence { frames: &frames, limits: LIMITS, half_width_m: 0.22, goal: None, obstacles: &[], require_rest: true, objects, has_outline: true }, &Thresholds::default())
         };
         let v = judge(&[ev("red box", Some(0.04), false), ev("blue box", None, true)]);
         assert!(v.passed, "{}", v.summary());
