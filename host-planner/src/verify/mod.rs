@@ -755,19 +755,19 @@ mod tests {
             f.fit_rms_px = Some(25.0);
             f.box_diag_px = Some(300.0);
         }
-        let run_with = |has_outline: bool| {
-            verify(&Evidence { frames: &frames, limits: LIMITS, half_width_m: 0.22, goal: None, obstacles: &[], require_rest: true, objects: &[], has_outline }, &Thresholds::default())
+        let run_with = |frames: &[FrameEvidence], has_outline: bool| {
+            verify(&Evidence { frames, limits: LIMITS, half_width_m: 0.22, goal: None, obstacles: &[], require_rest: true, objects: &[], has_outline }, &Thresholds::default())
         };
         // A body box only: 10 % of 300 px = 30 px ≥ 25 px.
-        assert!(run_with(false).passed, "{}", run_with(false).summary());
+        assert!(run_with(&frames, false).passed, "{}", run_with(&frames, false).summary());
         // With an outline: 5 % of 300 px = 15 px < 25 px.
-        assert_eq!(failed(&run_with(true)), [CheckKind::FitResidual]);
+        assert_eq!(failed(&run_with(&frames, true)), [CheckKind::FitResidual]);
         // A small robot: the 12 px floor.
         for f in &mut frames {
             f.fit_rms_px = Some(13.0);
             f.box_diag_px = Some(60.0);
         }
-        assert_eq!(failed(&run_with(false)), [CheckKind::FitResidual]);
+        assert_eq!(failed(&run_with(&frames, false)), [CheckKind::FitResidual]);
     }
 
     #[test]
