@@ -50,6 +50,16 @@ use super::faults::{self, DreamFault, FaultPlan};
 
 /// The model name in every [`Dream`] this backend makes.
 pub const MODEL: &str = "builtin-classical (A* path + 2-D compositing; a classical stand-in for Cosmos-Predict 2.5, not a world model)";
+fn box_iou(a: [f64; 4], b: [f64; 4]) -> f64 {
+    let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = iw * ih;
+    let union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter;
+    if union > 0.0 { inter / union } else { 0.0 }
+}
+
+/// Frames at rest a clip ends with when it is lengthened (0.75 s at 16 fps).
+const REST_FRAMES: usize = 12;
 /// The video file name in the output folder.
 pub const VIDEO_FILE: &str = "dream.mp4";
 /// The ground-truth file name in the output folder.
@@ -83,6 +93,10 @@ pub struct BuiltinDreamerConfig {
     pub height: u32,
     /// Number of frames.
     pub frames: u32,
+    /// A motion that does not fit in `frames` even at the robot's own pace (90 % of its speed
+    /// limit) is dreamt in a longer clip, up to this many frames (the dream check's `at_rest`
+    /// wants the robot to have stopped by the end; a world model is asked to show the whole action).
+    pub max_frames: u32,
     /// Frames per second.
     pub fps: f64,
     /// Camera drift amplitude, px (0: a static camera). Writes `camera_drift.csv`.
@@ -103,6 +117,7 @@ impl Default for BuiltinDreamerConfig {
             width: 1280,
             height: 704,
             frames: 93,
+            max_frames: 186,
             fps: 16.0,
             drift_px: 0.0,
             degradation: None,
@@ -281,7 +296,7 @@ struct Sprite {
     alpha: Vec<f32>,
 }
 
-fn cut_sprite(orig: &RgbImage, background: &RgbImage, rect: [u32; 4], protect: &[bool]) -> Sprite {
+fn cut_sprite(orig: &RgbImage, background: &RgbImage, rect: [u32; 4], protect: &[bool], keep: Option<[f64; 4]>) -> Sprite {
     let [x0, y0, x1, y1] = rect;
     let (w, h) = ((x1 - x0) as usize, (y1 - y0) as usize);
     let mut raw = vec![false; w * h];
@@ -293,7 +308,13 @@ fn cut_sprite(orig: &RgbImage, background: &RgbImage, rect: [u32; 4], protect: &
             let diff: i32 = (0..3).map(|k| (i32::from(a[k]) - i32::from(b[k])).abs()).sum();
             let (fx, fy) = (x0 + x as u32, y0 + y as u32);
             let is_object = protect.get((fy * orig.width() + fx) as usize).copied().unwrap_or(false);
-            raw[y * w + x] = diff > 40 && !is_object;
+            // Only inside the robot's detected box (2 px of slack): what differs outside it is floor
+            // the side fill did not reproduce (tiles, planks) or the robot's shadow.
+            let in_keep = keep.is_none_or(|k| {
+                let (px, py) = (f64::from(fx), f64::from(fy));
+                px >= k[0] - 2.0 && px < k[2] + 2.0 && py >= k[1] - 2.0 && py < k[3] + 2.0
+            });
+            raw[y * w + x] = diff > 40 && !is_object && in_keep;
             rgb[y * w + x] = a;
         }
     }
@@ -548,16 +569,40 @@ impl Dreamer for BuiltinDreamer {
         };
         let mut motion = plan_motion(task, &objects, &camera, &plan_frame, req.robot, start, start_yaw, &cfg.motion())
             .map_err(|e| backend(e.to_string()))?;
-        if !motion.completes_in_video && task.speed_m_s.is_some() {
+        if !motion.completes_in_video {
             // A world model is asked to show the whole action in its clip: a slow cruise that does
-            // not fit is dreamt at the robot's own pace (the plan's speed profile still takes the
-            // task's speed).
+            // not fit is dreamt at the built-in's default pace (0.4 m/s) or else at the robot's
+            // own (90 % of its speed limit) — the plan's speed profile still takes the task's
+            // speed — and one that does not fit even so in a longer clip (`max_frames`), ending
+            // with 0.75 s at rest (the dream check's `at_rest` looks at the last 0.5 s).
+            let paces = [None, Some(req.robot.limits.max_linear_m_s * cfg.limit_fraction)];
+            let mut fitted = false;
+            for pace in paces {
+                let mut brisk = task.clone();
+                brisk.speed_m_s = pace;
+                if let Ok(m) = plan_motion(&brisk, &objects, &camera, &plan_frame, req.robot, start, start_yaw, &cfg.motion())
+                    && m.completes_in_video
+                {
+                    motion = m;
+                    fitted = true;
+                    break;
+                }
+            }
+            let longer = MotionConfig { frames: cfg.max_frames.max(cfg.frames), ..cfg.motion() };
             let mut brisk = task.clone();
-            brisk.speed_m_s = None;
-            if let Ok(m) = plan_motion(&brisk, &objects, &camera, &plan_frame, req.robot, start, start_yaw, &cfg.motion())
-                && m.completes_in_video
-            {
-                motion = m;
+            brisk.speed_m_s = paces[1];
+            if !fitted && let Ok(mut l) = plan_motion(&brisk, &objects, &camera, &plan_frame, req.robot, start, start_yaw, &longer) {
+                let n = (l.trajectory.len() + REST_FRAMES).clamp(cfg.frames as usize, longer.frames as usize);
+                if let Some(&last) = l.frames.last() {
+                    l.frames.truncate(n);
+                    while l.frames.len() < n {
+                        let t = l.frames.len() as f64 / cfg.fps;
+                        l.frames.push(crate::offline::motion::TimedPose { t, ..last });
+                    }
+                }
+                l.completes_in_video = l.trajectory.len() <= n;
+                eprintln!("builtin dreamer: the motion takes {:.1} s at the robot's pace; dreaming {n} frames instead of {}", l.trajectory.last().map_or(0.0, |p| p.t), cfg.frames);
+                motion = l;
             }
         }
         if let Some(f) = fault {
@@ -568,14 +613,18 @@ impl Dreamer for BuiltinDreamer {
             eprintln!(
                 "WARNING: builtin dreamer: the motion takes {:.1} s, longer than the {:.1} s video; the dream ends before the robot stops",
                 motion.trajectory.last().map_or(0.0, |p| p.t),
-                f64::from(cfg.frames - 1) / cfg.fps
+                (motion.frames.len().max(1) - 1) as f64 / cfg.fps
             );
         }
 
         // Remove the robot: fill its (grown) box from the floor beside it.
         // Grown generously (a projected body box can miss a head, a mast or a wheel's edge);
         // objects reaching into it are protected pixel by pixel.
-        let (mx, my) = (8.0 + 0.08 * (rb[2] - rb[0]), 8.0 + 0.12 * (rb[3] - rb[1]));
+        // With a detection (the robot's visible pixels' box) a few pixels of margin do.
+        let (mx, my) = match detected {
+            Some(_) => (4.0 + 0.03 * (rb[2] - rb[0]), 4.0 + 0.04 * (rb[3] - rb[1])),
+            None => (8.0 + 0.08 * (rb[2] - rb[0]), 8.0 + 0.12 * (rb[3] - rb[1])),
+        };
         let hole = clip_rect([rb[0] - mx, rb[1] - my, rb[2] + mx, rb[3] + 6.0], cfg.width, cfg.height);
         let mut protect = vec![false; (cfg.width * cfg.height) as usize];
         for o in &objects {
@@ -586,7 +635,14 @@ impl Dreamer for BuiltinDreamer {
         let keep_out: Vec<[u32; 4]> = objects.iter().map(|o| clip_rect(o.bbox_px, cfg.width, cfg.height)).collect();
         let mut background = frame0.clone();
         fill_from_sides(&mut background, hole, &keep_out, &protect);
-        let sprite = cut_sprite(&frame0, &background, hole, &protect);
+        let sprite = cut_sprite(&frame0, &background, hole, &protect, detected);
+        // The photo's detected robot box is drawn as the body box of each pose (the box the
+        // extraction's ground fit expects there; the robot's pixels span the detection), so that
+        // even a robot file that is only a tape-measured box gives a dream whose robot is
+        // measured the way it is drawn. Without a detection (a known pose), the start's body box.
+        let overlap = detected.map_or(1.0, |d| box_iou(d, b0));
+        let source_box = detected.unwrap_or(b0);
+        eprintln!("builtin dreamer: the robot's detected box and the start pose's body box overlap by IoU {overlap:.2}");
         // fault=slide: an object (not the target, when there is another) is cut out of the
         // background and drawn sliding sideways.
         let slider = (fault == Some(DreamFault::Slide)).then(|| slide_object(&objects, req.task)).flatten().map(|j| {
@@ -601,7 +657,7 @@ impl Dreamer for BuiltinDreamer {
             let keep: Vec<[u32; 4]> = objects.iter().enumerate().filter(|(k, _)| *k != j).map(|(_, q)| clip_rect(q.bbox_px, cfg.width, cfg.height)).collect();
             let before = background.clone();
             fill_from_sides(&mut background, rect, &keep, &others);
-            let sprite = cut_sprite(&before, &background, rect, &others);
+            let sprite = cut_sprite(&before, &background, rect, &others, None);
             let r = [f64::from(rect[0]), f64::from(rect[1]), f64::from(rect[2]), f64::from(rect[3])];
             let away = if 0.5 * (r[0] + r[2]) < 0.5 * f64::from(cfg.width) { -1.0 } else { 1.0 };
             (sprite, r, away * (r[2] - r[0]))
@@ -638,8 +694,13 @@ impl Dreamer for BuiltinDreamer {
                 }
             }
             let n = motion.frames.len();
-            if let Some(to) = body_box_px(&camera, &plan_frame, req.robot, pose.x, pose.y, pose.yaw).filter(|_| faults::draws_robot(fault, i, n)) {
-                composite(&mut frame, &sprite, b0, faults::scale_box(to, faults::size_factor(fault, i, n)), &occ);
+            let draws = faults::draws_robot(fault, i, n);
+            if i == 0 && draws && source_box != b0 && faults::size_factor(fault, 0, n) == 1.0 {
+                // The first frame is the photo, as a world model's first frame is its input image
+                // (the robot drawn from its detected box snaps to the start's body box in frame 1).
+                frame = frame0.clone();
+            } else if let Some(to) = body_box_px(&camera, &plan_frame, req.robot, pose.x, pose.y, pose.yaw).filter(|_| draws) {
+                composite(&mut frame, &sprite, source_box, faults::scale_box(to, faults::size_factor(fault, i, n)), &occ);
             }
             if cfg.drift_px > 0.0 {
                 // A slow, smooth wander: two sines plus a little seeded jitter.

@@ -215,8 +215,14 @@ fn locate_robot(cfg: &BuiltinRefinerConfig, scene_path: &std::path::Path, img: &
         .detect_rgb(0, w, h, img.as_raw())
         .map_err(|e| RefineError::Backend { backend: "builtin".into(), message: format!("robot detector: {e}") })?;
     let classes = classes_for_kind(robot.kind);
-    let best = dets.iter().filter(|d| classes.contains(&d.class_name.as_str())).max_by(|a, b| a.score.total_cmp(&b.score));
-    let Some(d) = best else {
+    let best = dets.iter().filter(|d| classes.contains(&d.class_name.as_str())).max_by(|a, b| a.score.total_cmp(&b.score)).cloned();
+    // Missed in the whole photo (a robot small in a wide view): look again in overlapping crops,
+    // each seen 1.7x larger by the detector.
+    let best = match best {
+        Some(d) => Some(d),
+        None => detect_in_crops(&mut detector, img, classes)?,
+    };
+    let Some(d) = best.as_ref() else {
         let seen: Vec<String> = dets.iter().map(|d| format!("{} ({:.2})", d.class_name, d.score)).collect();
         return Err(RefineError::NotGrounded {
             missing: format!("no robot of class {} detected in the scene", classes.join("/")),
@@ -249,6 +255,33 @@ fn locate_robot(cfg: &BuiltinRefinerConfig, scene_path: &std::path::Path, img: &
         how: format!("detected as {} (score {:.2}), assumed facing away from the camera", d.class_name, d.score),
         warning: None,
     })
+}
+
+/// The best detection of one of `classes` in 20 overlapping crops of 0.6 × the image (a 5 × 4
+/// grid), in image pixels.
+fn detect_in_crops(detector: &mut Detector, img: &RgbImage, classes: &[&str]) -> Result<Option<crate::detect::Detection>, RefineError> {
+    let (w, h) = img.dimensions();
+    let (cw, ch) = ((f64::from(w) * 0.6) as u32, (f64::from(h) * 0.6) as u32);
+    let mut best: Option<crate::detect::Detection> = None;
+    let grid = (0..4).flat_map(|j| (0..5).map(move |i| (0.1 * f64::from(i), 0.4 * f64::from(j) / 3.0)));
+    for (fx, fy) in grid {
+        let (x0, y0) = ((f64::from(w) * fx) as u32, (f64::from(h) * fy) as u32);
+        let crop = image::imageops::crop_imm(img, x0, y0, cw.min(w - x0), ch.min(h - y0)).to_image();
+        let dets = detector
+            .detect_rgb(0, crop.width(), crop.height(), crop.as_raw())
+            .map_err(|e| RefineError::Backend { backend: "builtin".into(), message: format!("robot detector: {e}") })?;
+        for mut d in dets.into_iter().filter(|d| classes.contains(&d.class_name.as_str())) {
+            // A box cut by the crop's edge is not the whole robot.
+            let cut = d.bbox.x0 <= 1.0 || d.bbox.y0 <= 1.0 || d.bbox.x1 >= crop.width() as f32 - 1.0 || d.bbox.y1 >= crop.height() as f32 - 1.0;
+            if cut || best.as_ref().is_some_and(|b| b.score >= d.score) {
+                continue;
+            }
+            let (ox, oy) = (x0 as f32, y0 as f32);
+            d.bbox = crate::detect::BoxXyxy { x0: d.bbox.x0 + ox, y0: d.bbox.y0 + oy, x1: d.bbox.x1 + ox, y1: d.bbox.y1 + oy };
+            best = Some(d);
+        }
+    }
+    Ok(best)
 }
 
 fn scene_object(o: &GroundObject) -> SceneObject {
@@ -546,6 +579,12 @@ impl Refiner for BuiltinRefiner {
         };
         if parsed.speed == SpeedWord::Default {
             fit_speed_to_dream(&mut task, &objects, &camera, &plan, req.robot, start, yaw0);
+        }
+        // A target the robot cannot reach fails here, naming what is in the way.
+        let motion = crate::offline::motion::timing::MotionConfig::default();
+        if let Err(e) = crate::offline::motion::timing::plan_motion(&task, &objects, &camera, &plan, req.robot, start, yaw0, &motion) {
+            let what = task.target.as_ref().map_or_else(|| "the asked motion".to_string(), |t| format!("the {}", t.label));
+            return Err(RefineError::Backend { backend: "builtin".into(), message: format!("{what} cannot be reached: {e}") });
         }
         Ok(task)
     }

@@ -79,11 +79,34 @@ pub struct PlanRequest<'a> {
     pub in_bounds: &'a dyn Fn([f64; 2]) -> bool,
 }
 
+/// An obstacle that closes the way, and by how much.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Blocker {
+    /// Its label.
+    pub label: String,
+    /// How much closer than allowed the best way would come to it, m (the room it lacks).
+    pub short_by_m: f64,
+    /// The distance from its footprint the robot's centre must keep, m (half width + clearance).
+    pub needs_m: f64,
+}
+
+fn blockers_text(b: &[Blocker]) -> String {
+    if b.is_empty() {
+        return String::new();
+    }
+    let parts: Vec<String> = b.iter().map(|b| format!("the {} ({:.2} m short of the {:.2} m the robot's centre must keep from it)", b.label, b.short_by_m, b.needs_m)).collect();
+    format!(": the way is closed by {}", parts.join(" and "))
+}
+
 /// Why no path was found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
     /// The goal is inside an inflated obstacle or out of bounds.
-    #[error("the goal ({x_m:.2}, {y_m:.2}) m is blocked{}", near.as_ref().map(|n| format!(" by the {n}")).unwrap_or_default())]
+    #[error("the goal ({x_m:.2}, {y_m:.2}) m is {}", match (near, short_by_m) {
+        (Some(n), Some(d)) => format!("blocked by the {n} ({d:.2} m too close to it)"),
+        (Some(n), None) => format!("blocked by the {n}"),
+        _ => "outside the ground the camera sees".to_string(),
+    })]
     GoalBlocked {
         /// Goal x, m.
         x_m: f64,
@@ -91,9 +114,11 @@ pub enum PlanError {
         y_m: f64,
         /// The obstacle in the way, if any.
         near: Option<String>,
+        /// How much too close to it the goal is, m.
+        short_by_m: Option<f64>,
     },
     /// Start and goal are not connected.
-    #[error("no collision-free path from ({sx:.2}, {sy:.2}) to ({gx:.2}, {gy:.2}) m")]
+    #[error("no collision-free path from ({sx:.2}, {sy:.2}) to ({gx:.2}, {gy:.2}) m{}", blockers_text(blocked_by))]
     NoPath {
         /// Start x.
         sx: f64,
@@ -103,6 +128,9 @@ pub enum PlanError {
         gx: f64,
         /// Goal y.
         gy: f64,
+        /// What closes the way: along the way that needs the least extra room, every obstacle it
+        /// comes closer to than allowed ([`explain_no_path`]).
+        blocked_by: Vec<Blocker>,
     },
 }
 
@@ -162,13 +190,14 @@ fn point_free_with(req: &PlanRequest<'_>, p: [f64; 2], extra: f64) -> bool {
     (req.in_bounds)(p) && req.obstacles.iter().all(|o| o.footprint.distance(p) >= req.half_width_m + o.clearance_m + extra)
 }
 
-/// The obstacle nearest to `p` relative to its required distance, if `p` is inside one.
-fn blocking(req: &PlanRequest<'_>, p: [f64; 2]) -> Option<String> {
+/// The obstacle that `p` is deepest inside the required distance of, and by how much, if any.
+fn blocking(req: &PlanRequest<'_>, p: [f64; 2]) -> Option<(String, f64)> {
     req.obstacles
         .iter()
-        .filter(|o| o.footprint.distance(p) < req.half_width_m + o.clearance_m)
-        .min_by(|a, b| a.footprint.distance(p).total_cmp(&b.footprint.distance(p)))
-        .map(|o| o.label.clone())
+        .map(|o| (o, req.half_width_m + o.clearance_m - o.footprint.distance(p)))
+        .filter(|(_, short)| *short > 0.0)
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(o, short)| (o.label.clone(), short))
 }
 
 #[derive(PartialEq)]
@@ -192,13 +221,8 @@ fn polyline_length(p: &[[f64; 2]]) -> f64 {
     polyline::length(p.iter().map(|q| (q[0], q[1])))
 }
 
-/// Plan a smoothed collision-free polyline from `req.start` to `req.goal` (both included).
-pub fn plan(req: &PlanRequest<'_>, cfg: &PlannerConfig) -> Result<Vec<[f64; 2]>, PlanError> {
+fn grid<'a>(req: &'a PlanRequest<'a>, cfg: &PlannerConfig) -> Grid<'a> {
     let (s, g) = (req.start, req.goal);
-    if !point_free(req, g) {
-        return Err(PlanError::GoalBlocked { x_m: g[0], y_m: g[1], near: blocking(req, g) });
-    }
-    let no_path = PlanError::NoPath { sx: s[0], sy: s[1], gx: g[0], gy: g[1] };
     let mut lo = [s[0].min(g[0]), s[1].min(g[1])];
     let mut hi = [s[0].max(g[0]), s[1].max(g[1])];
     for o in req.obstacles {
@@ -210,10 +234,22 @@ pub fn plan(req: &PlanRequest<'_>, cfg: &PlannerConfig) -> Result<Vec<[f64; 2]>,
     let (x0, y0) = (lo[0] - cfg.margin_m, lo[1] - cfg.margin_m);
     let nx = (((hi[0] - lo[0]) + 2.0 * cfg.margin_m) / res).ceil() as usize + 1;
     let ny = (((hi[1] - lo[1]) + 2.0 * cfg.margin_m) / res).ceil() as usize + 1;
+    Grid { extra: 0.0, x0, y0, res, nx, ny, blocked: vec![false; nx * ny], req }
+}
+
+/// The raw grid way from `req.start` to `req.goal` (string-pulled, not smoothed), or why not.
+fn search_way(req: &PlanRequest<'_>, cfg: &PlannerConfig) -> Result<Vec<[f64; 2]>, PlanError> {
+    let (s, g) = (req.start, req.goal);
+    if !point_free(req, g) {
+        let b = blocking(req, g);
+        return Err(PlanError::GoalBlocked { x_m: g[0], y_m: g[1], short_by_m: b.as_ref().map(|b| b.1), near: b.map(|b| b.0) });
+    }
     // Search with the extra margin and with the exact inflation: the roomier way unless it is a
     // detour (longer than DETOUR_RATIO times the tight way), the tight way if the margin closes it.
-    let mut grid = Grid { extra: 0.0, x0, y0, res, nx, ny, blocked: vec![false; nx * ny], req };
-    let tight = search(&mut grid, s, g, cfg.side_penalty).ok_or(no_path)?;
+    let mut grid = grid(req, cfg);
+    let Some(tight) = search(&mut grid, s, g, cfg.side_penalty) else {
+        return Err(PlanError::NoPath { sx: s[0], sy: s[1], gx: g[0], gy: g[1], blocked_by: explain_no_path(req, cfg) });
+    };
     grid.extra = cfg.search_margin_m;
     let raw = match search(&mut grid, s, g, cfg.side_penalty) {
         Some(roomy) if polyline_length(&roomy) <= DETOUR_RATIO * polyline_length(&tight) => roomy,
@@ -236,9 +272,14 @@ pub fn plan(req: &PlanRequest<'_>, cfg: &PlannerConfig) -> Result<Vec<[f64; 2]>,
         pulled.push(raw[far]);
         k = far;
     }
-    // Chaikin corner cutting, corner by corner, against the exact inflation.
-    grid.extra = 0.0;
-    let mut path = pulled;
+    Ok(pulled)
+}
+
+/// Chaikin corner cutting of `path`, corner by corner, each cut kept only if the curve stays
+/// collision-free against the exact inflation of `req`; the ends stay where they are.
+pub fn smooth(req: &PlanRequest<'_>, path: Vec<[f64; 2]>, cfg: &PlannerConfig) -> Vec<[f64; 2]> {
+    let grid = grid(req, cfg);
+    let mut path = path;
     for _ in 0..cfg.smoothing_rounds {
         if path.len() < 3 {
             break;
@@ -261,7 +302,73 @@ pub fn plan(req: &PlanRequest<'_>, cfg: &PlannerConfig) -> Result<Vec<[f64; 2]>,
         next.dedup();
         path = next;
     }
-    Ok(path)
+    path
+}
+
+/// Whether the straight segment `a`–`b` keeps every obstacle's required distance (sampled every
+/// 2 cm) and stays in bounds.
+pub fn segment_free(req: &PlanRequest<'_>, a: [f64; 2], b: [f64; 2]) -> bool {
+    let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+    let n = (len / 0.02).ceil().max(1.0) as usize;
+    (0..=n).all(|k| {
+        let t = k as f64 / n as f64;
+        point_free(req, [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])])
+    })
+}
+
+/// Plan a smoothed collision-free polyline from `req.start` to `req.goal` (both included).
+pub fn plan(req: &PlanRequest<'_>, cfg: &PlannerConfig) -> Result<Vec<[f64; 2]>, PlanError> {
+    let pulled = search_way(req, cfg)?;
+    Ok(smooth(req, pulled, cfg))
+}
+
+/// The raw way (not smoothed) from `req.start` to `req.goal`, for callers that join ways before
+/// smoothing them once ([`smooth`]).
+pub fn way(req: &PlanRequest<'_>, cfg: &PlannerConfig) -> Result<Vec<[f64; 2]>, PlanError> {
+    search_way(req, cfg)
+}
+
+/// What closes the way from `req.start` to `req.goal`: the largest fraction of every obstacle's
+/// required distance for which a way exists (bisection), and along that way each obstacle it comes
+/// closer to than the full distance, with the room it lacks; the worst first.
+pub fn explain_no_path(req: &PlanRequest<'_>, cfg: &PlannerConfig) -> Vec<Blocker> {
+    let shrunk = |alpha: f64| -> Vec<Obstacle> {
+        req.obstacles.iter().map(|o| Obstacle { clearance_m: alpha * o.clearance_m, ..o.clone() }).collect()
+    };
+    let try_alpha = |alpha: f64| -> Option<Vec<[f64; 2]>> {
+        let obstacles = shrunk(alpha);
+        let r = PlanRequest { obstacles: &obstacles, half_width_m: req.half_width_m * alpha, ..*req };
+        let mut g = grid(&r, cfg);
+        search(&mut g, r.start, r.goal, 0.0)
+    };
+    let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+    let mut way = try_alpha(0.0);
+    if way.is_none() {
+        return Vec::new(); // closed even with no room at all (out of view)
+    }
+    for _ in 0..7 {
+        let mid = (lo + hi) / 2.0;
+        match try_alpha(mid) {
+            Some(w) => {
+                lo = mid;
+                way = Some(w);
+            }
+            None => hi = mid,
+        }
+    }
+    let way = way.unwrap_or_default();
+    let mut out: Vec<Blocker> = req
+        .obstacles
+        .iter()
+        .filter_map(|o| {
+            let needs = req.half_width_m + o.clearance_m;
+            let closest = way.iter().map(|p| o.footprint.distance(*p)).fold(f64::INFINITY, f64::min);
+            (closest < needs - 0.01).then(|| Blocker { label: o.label.clone(), short_by_m: needs - closest.max(0.0), needs_m: needs })
+        })
+        .collect();
+    out.sort_by(|a, b| b.short_by_m.total_cmp(&a.short_by_m));
+    out.truncate(3);
+    out
 }
 
 /// A* over the grid's free cells; the cell centres from start to goal (ends replaced by `s`, `g`).
@@ -562,11 +669,30 @@ mod tests {
         let obstacles = [Obstacle { footprint: ObstacleShape::Rect { centre: [2.0, 0.0], half_depth_m: 0.1, half_width_m: 5.0, yaw_rad: 0.0 }, clearance_m: 0.0, label: "wall".into() }];
         let all = |_: [f64; 2]| true;
         let req = PlanRequest { start: [0.0, 0.0], goal: [4.0, 0.0], obstacles: &obstacles, half_width_m: 0.2, side: 0.0, in_bounds: &all };
-        assert!(matches!(plan(&req, &PlannerConfig { margin_m: 0.5, ..PlannerConfig::default() }), Err(PlanError::NoPath { .. })));
+        let err = plan(&req, &PlannerConfig { margin_m: 0.5, ..PlannerConfig::default() }).unwrap_err();
+        assert!(matches!(err, PlanError::NoPath { .. }), "{err}");
         let req = PlanRequest { goal: [2.05, 0.0], ..req };
-        assert_eq!(
-            plan(&req, &PlannerConfig::default()).unwrap_err(),
-            PlanError::GoalBlocked { x_m: 2.05, y_m: 0.0, near: Some("wall".into()) }
-        );
+        let err = plan(&req, &PlannerConfig::default()).unwrap_err();
+        assert!(matches!(&err, PlanError::GoalBlocked { near: Some(n), short_by_m: Some(d), .. } if n == "wall" && (d - 0.25).abs() < 1e-9), "{err:?}");
+        assert_eq!(err.to_string(), "the goal (2.05, 0.00) m is blocked by the wall (0.25 m too close to it)");
+    }
+
+    #[test]
+    fn a_closed_gap_names_the_objects_that_close_it_and_by_how_much() {
+        // Two discs 0.5 m apart (edge to edge) across the way, the robot 0.6 m wide with 0.05 m
+        // clearance: the gap lacks 0.6 + 0.1 - 0.5 = 0.2 m, 0.1 m on each side; a wall closes the rest.
+        let disc = |y: f64, l: &str| Obstacle { footprint: ObstacleShape::Disc { centre: [2.0, y], radius_m: 0.2 }, clearance_m: 0.05, label: l.into() };
+        let wall = |y: f64| Obstacle { footprint: ObstacleShape::Rect { centre: [2.0, y], half_depth_m: 0.1, half_width_m: 2.0, yaw_rad: 0.0 }, clearance_m: 0.0, label: "wall".into() };
+        let obstacles = [disc(0.45, "green cylinder"), disc(-0.45, "blue cylinder"), wall(2.65 + 0.2), wall(-2.65 - 0.2)];
+        let all = |_: [f64; 2]| true;
+        let req = PlanRequest { start: [0.0, 0.0], goal: [4.0, 0.0], obstacles: &obstacles, half_width_m: 0.3, side: 0.0, in_bounds: &all };
+        let err = plan(&req, &PlannerConfig::default()).unwrap_err();
+        let PlanError::NoPath { blocked_by, .. } = &err else { panic!("{err}") };
+        let names: Vec<&str> = blocked_by.iter().map(|b| b.label.as_str()).collect();
+        assert!(names.contains(&"green cylinder") && names.contains(&"blue cylinder"), "{err}");
+        for b in blocked_by.iter().filter(|b| b.label.ends_with("cylinder")) {
+            assert!((b.short_by_m - 0.1).abs() < 0.03 && (b.needs_m - 0.35).abs() < 1e-9, "{err}");
+        }
+        assert!(err.to_string().contains("the way is closed by the"), "{err}");
     }
 }

@@ -2,16 +2,25 @@
 //! trajectory (plan frame; s, m, rad). Shared by the built-in refiner (to size its default speed
 //! so the motion fits a dream) and the built-in dreamer (which renders it).
 //!
-//! The goal lies `stop_distance_m` in front of the target's surface on the line from the robot
-//! (or the nearest free bearing around the target, in 5° steps); every object is an obstacle
+//! **Where it stops.** The goal is the robot's body-box centre on the straight line from its
+//! start to the centre of the target's footprint, where the robot's front (half its length ahead
+//! of the centre) is `stop_distance_m` from the footprint (the refiner's default: 0.30 m); when
+//! that spot is taken, the nearest free bearing around the target (5° steps). **How it gets
+//! there.** Every object is an obstacle: its footprint ([`crate::offline::scene::GroundObject`])
 //! inflated by the robot's half width plus a clearance (the task's `clearance_m` for the objects
 //! it names to avoid, 5 cm for the others, 2 cm for the target); ground the camera does not see is
-//! blocked. The path is cut where it first comes within the stop distance of the target (a path
-//! that went around something may get there from another side), and the robot finally turns to
-//! face the target. A task without a target drives 1.5 m along the asked turn.
+//! blocked. The way is planned from a short lead-in along the robot's start heading (0.3 m, or
+//! less when closer; so the robot drives off instead of spinning on the spot, which is also what
+//! lets the extraction tell its heading) to a point 0.4 m before the goal on the approach line,
+//! then straight in: the robot ends on the line, facing the target, and the whole polyline is
+//! smoothed once ([`super::smooth`]). The way first tried keeps the stop distance from the target
+//! all along (so a way round an obstacle comes round to the goal); failing that, one that may come
+//! closer is cut where it first reaches the stop distance. A task without a target drives 1.5 m along the asked
+//! turn. When no way exists the error names the objects that close it and by how much
+//! ([`super::explain_no_path`]).
 
 
-use super::{plan, point_free, time_parametrize, Obstacle, PlanError, PlanRequest, PlannerConfig, TimedPose};
+use super::{point_free, segment_free, smooth, time_parametrize, way, Obstacle, PlanError, PlanRequest, PlannerConfig, TimedPose};
 use crate::geometry::{Camera, GroundPlane};
 use crate::task::{RefinedTask, TurnDirection};
 use crate::offline::scene::{ObstacleShape, GroundObject};
@@ -39,14 +48,23 @@ impl Default for MotionConfig {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MotionError {
     /// Every bearing around the target is blocked at the stop distance.
-    #[error("no free spot {stop_m:.2} m in front of the target at ({x_m:.2}, {y_m:.2}) m")]
+    #[error("no free spot {stop_m:.2} m in front of the {target} at ({x_m:.2}, {y_m:.2}) m{}", match (blocked_by, short_by_m) {
+        (Some(b), Some(d)) => format!(": the {b} is in the way on the approach from the robot ({d:.2} m too close), and every other side is blocked too"),
+        _ => ": every side is blocked or out of the camera's view".to_string(),
+    })]
     NoFreeGoal {
+        /// The target's label.
+        target: String,
         /// Target x, m.
         x_m: f64,
         /// Target y, m.
         y_m: f64,
         /// Stop distance, m.
         stop_m: f64,
+        /// What takes the spot on the direct approach.
+        blocked_by: Option<String>,
+        /// How much too close to it that spot is, m.
+        short_by_m: Option<f64>,
     },
     /// The planner found no path.
     #[error("cannot plan the motion: {0}")]
@@ -70,6 +88,46 @@ pub struct DreamMotion {
     pub completes_in_video: bool,
 }
 
+
+/// Lead-in length along the start heading, m.
+const LEAD_IN_M: f64 = 0.3;
+/// How far before the goal the straight final approach begins, m.
+const APPROACH_M: f64 = 0.4;
+
+/// The smoothed way from `start` (heading `start_yaw`) to `goal`: a lead-in along the heading,
+/// the planned way, and a straight final approach towards `aim` (the target's centre), each
+/// kept only where it is free (see the module doc).
+fn approach_way(probe: &PlanRequest<'_>, start: [f64; 2], start_yaw: f64, goal: [f64; 2], aim: Option<[f64; 2]>, cfg: &PlannerConfig) -> Result<Vec<[f64; 2]>, PlanError> {
+    let dist = (goal[0] - start[0]).hypot(goal[1] - start[1]);
+    let lead_len = LEAD_IN_M.min(0.35 * dist);
+    let lead = [start[0] + lead_len * start_yaw.cos(), start[1] + lead_len * start_yaw.sin()];
+    let first = (lead_len > 0.05 && segment_free(probe, start, lead)).then_some(lead);
+    let from = first.unwrap_or(start);
+    let pre = aim.and_then(|c| {
+        let (dx, dy) = (c[0] - goal[0], c[1] - goal[1]);
+        let n = dx.hypot(dy).max(1e-9);
+        let back = APPROACH_M.min(0.35 * dist);
+        let p = [goal[0] - back * dx / n, goal[1] - back * dy / n];
+        (back > 0.05 && segment_free(probe, p, goal) && (p[0] - from[0]).hypot(p[1] - from[1]) > 0.05).then_some(p)
+    });
+    let to = pre.unwrap_or(goal);
+    let middle = match way(&PlanRequest { start: from, goal: to, ..*probe }, cfg) {
+        Ok(w) => w,
+        // Without the lead-in or the approach if they make it impossible.
+        Err(_) if first.is_some() || pre.is_some() => way(&PlanRequest { start, goal, ..*probe }, cfg)?,
+        Err(e) => return Err(e),
+    };
+    let mut path = Vec::with_capacity(middle.len() + 2);
+    if middle.first() != Some(&start) {
+        path.push(start);
+    }
+    path.extend(middle);
+    if path.last() != Some(&goal) {
+        path.push(goal);
+    }
+    path.dedup();
+    Ok(smooth(&PlanRequest { start, goal, ..*probe }, path, cfg))
+}
 
 /// Find the target's footprint among the segmented objects (nearest to its ground position).
 fn target_footprint(task: &RefinedTask, objects: &[GroundObject], camera: &Camera, plan_frame: &GroundPlane) -> Option<(ObstacleShape, Option<usize>)> {
@@ -133,28 +191,32 @@ pub fn plan_motion(
         TurnDirection::Straight => 0.0,
     };
     let probe = PlanRequest { start, goal: start, obstacles: &obstacles, half_width_m: half_w, side, in_bounds: &in_view };
+    let target_label = task.target.as_ref().map_or_else(|| "target".to_string(), |t| t.label.clone());
     let (goal, final_yaw) = match &target {
         Some((fp, _)) => {
             let c = fp.centre();
             let stop = task.stop_distance_m.unwrap_or(0.3);
             let base = (c[1] - start[1]).atan2(c[0] - start[0]);
+            let spot = |ang: f64| {
+                let u = [ang.cos(), ang.sin()];
+                // Centre-to-surface distance along −u, by bisection on the signed distance.
+                let (mut lo, mut hi) = (0.0, fp.bounding_radius_m() + 1e-6);
+                for _ in 0..40 {
+                    let m = (lo + hi) / 2.0;
+                    if fp.distance([c[0] - m * u[0], c[1] - m * u[1]]) < 0.0 {
+                        lo = m;
+                    } else {
+                        hi = m;
+                    }
+                }
+                let d = hi + stop + half_l;
+                [c[0] - d * u[0], c[1] - d * u[1]]
+            };
             let mut found = None;
             'search: for k in 0..=36 {
                 for sgn in [1.0, -1.0] {
                     let ang = base + sgn * f64::from(k) * 5f64.to_radians();
-                    let u = [ang.cos(), ang.sin()];
-                    // Centre-to-surface distance along −u, by bisection on the signed distance.
-                    let (mut lo, mut hi) = (0.0, fp.bounding_radius_m() + 1e-6);
-                    for _ in 0..40 {
-                        let m = (lo + hi) / 2.0;
-                        if fp.distance([c[0] - m * u[0], c[1] - m * u[1]]) < 0.0 {
-                            lo = m;
-                        } else {
-                            hi = m;
-                        }
-                    }
-                    let d = hi + stop + half_l;
-                    let g = [c[0] - d * u[0], c[1] - d * u[1]];
+                    let g = spot(ang);
                     if point_free(&probe, g) {
                         found = Some((g, ang));
                         break 'search;
@@ -164,7 +226,25 @@ pub fn plan_motion(
                     }
                 }
             }
-            found.ok_or(MotionError::NoFreeGoal { x_m: c[0], y_m: c[1], stop_m: stop })?
+            match found {
+                Some(f) => f,
+                None => {
+                    let direct = spot(base);
+                    let worst = obstacles
+                        .iter()
+                        .map(|o| (o, half_w + o.clearance_m - o.footprint.distance(direct)))
+                        .filter(|(_, d)| *d > 0.0)
+                        .max_by(|a, b| a.1.total_cmp(&b.1));
+                    return Err(MotionError::NoFreeGoal {
+                        target: target_label,
+                        x_m: c[0],
+                        y_m: c[1],
+                        stop_m: stop,
+                        blocked_by: worst.map(|w| w.0.label.clone()),
+                        short_by_m: worst.map(|w| w.1),
+                    });
+                }
+            }
         }
         None => {
             let deg = task.turn_deg.unwrap_or(if side == 0.0 { 0.0 } else { 90.0 });
@@ -174,14 +254,29 @@ pub fn plan_motion(
             (g, heading)
         }
     };
-    let req = PlanRequest { goal, ..probe };
-    let mut path = plan(&req, &cfg.planner)?;
+    // First a way that keeps the stop distance from the target all along (the target inflated to
+    // the goal's distance, less 2 cm): it comes round to the goal on the approach line instead of
+    // reaching the stop distance earlier from another side; else one that may, cut below.
+    let aim = target.as_ref().map(|t| t.0.centre());
+    let ringed: Option<Vec<Obstacle>> = target.as_ref().map(|(fp, _)| {
+        let reach = task.stop_distance_m.unwrap_or(0.3) + half_l - 0.02;
+        obstacles
+            .iter()
+            .map(|o| if o.footprint == *fp { Obstacle { clearance_m: (reach - half_w).max(o.clearance_m), ..o.clone() } } else { o.clone() })
+            .collect()
+    });
+    let kept = ringed.as_ref().and_then(|r| approach_way(&PlanRequest { obstacles: r, ..probe }, start, start_yaw, goal, aim, &cfg.planner).ok());
+    let mut path = match kept {
+        Some(p) => p,
+        None => approach_way(&probe, start, start_yaw, goal, aim, &cfg.planner)?,
+    };
     // Stop where the path first comes within the stop distance of the target (a path that went
     // around something may reach that distance before the planned goal, from another side).
     if let Some((fp, _)) = &target {
         let reach = task.stop_distance_m.unwrap_or(0.3) + half_l;
         let gap = |p: [f64; 2]| fp.distance(p) - reach;
-        if let Some(k) = (1..path.len()).find(|&k| gap(path[k]) <= 0.0 && gap(path[k - 1]) > 0.0) {
+        // A centimetre of slack: the goal itself lies on the stop distance.
+        if let Some(k) = (1..path.len().saturating_sub(1)).find(|&k| gap(path[k]) <= -0.01 && gap(path[k - 1]) > -0.01) {
             let (a, b) = (path[k - 1], path[k]);
             let (mut lo, mut hi) = (0.0, 1.0);
             for _ in 0..40 {

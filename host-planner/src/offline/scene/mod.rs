@@ -1,38 +1,51 @@
 //! Scene understanding for the offline built-in backends: colour segmentation of the captured
-//! image and the objects it finds, placed on the ground.
+//! image and the objects it finds, fitted as solids standing on the known ground plane.
 //!
 //! In: an RGB image (8-bit, row-major, top-left origin) of the captured scene, the camera that
 //! took it ([`Camera`] + [`GroundPlane`] from the camera file) and regions to leave out (the
 //! robot's box). Out: [`Blob`]s (pixel regions of one saturated colour, [`segment`]) and
-//! [`GroundObject`]s ([`ground_objects`]): colour, shape (`box` / `cylinder`), the box in image
-//! pixels, and the footprint on the ground in the **plan frame** (m; the README's "Frames and units").
+//! [`GroundObject`]s ([`ground_objects`]): colour, shape (`box` / `cylinder` / `sphere` / `cone`,
+//! or `object` when no solid explains the region), the box in image pixels, and the object's
+//! **footprint on the ground** in the **plan frame** (m; the README's "Frames and units") —
+//! centre, side lengths and yaw for a box, radius for the round ones — with its height (m). The
+//! built-in dreamer's motion planner keeps the robot clear of these footprints.
 //!
 //! Method (classical, no learned model):
-//! * **Segmentation** — every pixel is converted to HSV; pixels with saturation ≥
-//!   [`SegmentConfig::min_saturation`] and value ≥ [`SegmentConfig::min_value`] get the colour
-//!   name of their hue ([`ColourName::from_hue_deg`]); 4-connected components of one colour name
-//!   with at least [`SegmentConfig::min_area_px`] pixels become blobs. Floors, walls, shadows and
-//!   black/grey/white robots are unsaturated and drop out; regions in
-//!   [`SegmentConfig::exclude_px`] (the robot) are ignored.
-//! * **Shape** — the blob's bottom outline (last pixel of each column): a box's front edge is a
-//!   straight, nearly horizontal line across most of its width, a cylinder's base an elliptical
-//!   arc that touches its lowest row only near the middle ([`Blob::flat_bottom_fraction`] ≥
-//!   [`BOX_MIN_FLAT_FRACTION`] means box). Boxes turned by more than about 30° towards the
-//!   camera therefore read as cylinders.
-//! * **Ground placement** — the lowest outline point touches the floor (the front of the object);
-//!   its ray meets the ground plane ([`GroundPlane::ground_from_pixel`]). A box's front edge (its
-//!   longer bottom segment) gives its width and orientation, a cylinder's silhouette width its
-//!   diameter; the footprint is assumed square (boxes) or round (cylinders), so the centre lies
-//!   half a width behind the front. The height is the one that puts the back-top edge on the
-//!   blob's top row.
+//! * **Colour** — every pixel is converted to HSV. A pixel is an object pixel when its saturation
+//!   is at least [`SegmentConfig::min_saturation`] and its value at least
+//!   [`SegmentConfig::min_value`] — and, on a *coloured* floor (wood, a tinted epoxy: a 30°
+//!   hue window holding at least a quarter of the image), pixels of the floor's hue need more
+//!   saturation than the floor's own 95th percentile plus [`FLOOR_SATURATION_MARGIN`]. Hue is
+//!   brightness-invariant, so shading, cast shadows and a light pool leave the colour name alone;
+//!   a white-balance cast moves hues by a few degrees, well inside the sectors. The object pixels
+//!   form 4-connected regions whatever their hue; a region is named by the hue sector most of its
+//!   pixels fall in, and split by sector when two sectors far apart each hold a fifth of it (two
+//!   objects touching in the image). Floors, walls, shadows, white lines and black/grey/white
+//!   robots are unsaturated and drop out; regions in [`SegmentConfig::exclude_px`] (the robot)
+//!   are ignored. **Colour names**: red, orange, yellow, green, cyan, blue, purple, pink
+//!   ([`ColourName`]; synonyms in [`ColourName::parse`]).
+//! * **Shape, footprint and height** — the region's convex hull is compared with the silhouettes
+//!   of a box, an upright cylinder, a sphere on the floor and an upright cone standing on the
+//!   ground plane, projected through the camera ([`fit`]): each solid's centre, size (and a box's
+//!   yaw) are fitted by minimising the area where the silhouettes differ, and the solid that
+//!   leaves the least mismatch names the shape. Straight edges and corners (a box), elliptical
+//!   arcs (a cylinder's base and top), a full ellipse (a sphere) and an apex (a cone) are told
+//!   apart this way under the view's real perspective, at any yaw of a box. When even the best
+//!   solid leaves more than [`MAX_SHAPE_MISMATCH`] of the region unexplained the shape is
+//!   [`ShapeName::Object`] (its footprint is then the best solid's, as a disc around it).
 //!
 //! Assumptions, stated because they bound what the built-in can do: objects stand on the floor,
-//! are strongly coloured, and their footprints are about as deep as they are wide.
+//! are strongly coloured, are one of the four solids (or are treated as a disc), and are not hidden
+//! behind each other or the robot; an object cut by the image border is fitted to what is seen
+//! (its silhouette clipped to the image the same way).
+
+pub mod fit;
 
 use image::RgbImage;
-use nalgebra::{Point2, Point3, Vector2};
+use nalgebra::Point2;
 
 use crate::geometry::{Camera, GroundPlane, PlanFrameError};
+use fit::{Fit, Kind, Solid};
 
 /// A colour name the segmentation assigns (hue sectors in degrees, see [`ColourName::from_hue_deg`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -110,15 +123,35 @@ impl ColourName {
             _ => Self::Pink,
         }
     }
+
+    /// The middle of its hue sector, degrees.
+    fn hue_centre_deg(self) -> f32 {
+        match self {
+            Self::Red => 356.0,
+            Self::Orange => 26.0,
+            Self::Yellow => 55.0,
+            Self::Green => 120.0,
+            Self::Cyan => 185.0,
+            Self::Blue => 227.0,
+            Self::Purple => 277.0,
+            Self::Pink => 320.0,
+        }
+    }
 }
 
-/// The shapes the outline test tells apart.
+/// The shapes the fit tells apart.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ShapeName {
-    /// Straight outlines: a box, cube or block.
+    /// Straight outlines and corners: a box, cube or block.
     Box,
-    /// Curved outlines: a cylinder, post or barrel.
+    /// Straight sides and elliptical ends: a cylinder, post or barrel.
     Cylinder,
+    /// An ellipse all round: a sphere or ball.
+    Sphere,
+    /// A round base and an apex: a cone.
+    Cone,
+    /// None of the solids explains the region (labelled "object").
+    Object,
 }
 
 impl ShapeName {
@@ -127,24 +160,37 @@ impl ShapeName {
         match self {
             Self::Box => "box",
             Self::Cylinder => "cylinder",
+            Self::Sphere => "sphere",
+            Self::Cone => "cone",
+            Self::Object => "object",
         }
     }
 
-    /// Parse a shape word (box, cube, block, square, crate; cylinder, post, pillar, column, barrel, can).
+    /// Parse a shape word (box, cube, block, square, crate; cylinder, post, pillar, column,
+    /// barrel, can, pole; sphere, ball, globe; cone, pylon). "object", "thing" and other
+    /// generic nouns are not shapes (they match any shape).
     pub fn parse(word: &str) -> Option<Self> {
         Some(match word {
             "box" | "boxes" | "cube" | "cubes" | "block" | "blocks" | "square" | "squares" | "crate" | "crates" => Self::Box,
             "cylinder" | "cylinders" | "post" | "posts" | "pillar" | "pillars" | "column" | "columns" | "barrel"
             | "barrels" | "can" | "cans" | "pole" | "poles" => Self::Cylinder,
+            "sphere" | "spheres" | "ball" | "balls" | "globe" | "globes" => Self::Sphere,
+            "cone" | "cones" | "pylon" | "pylons" => Self::Cone,
             _ => return None,
         })
     }
 }
 
-/// Smallest [`Blob::flat_bottom_fraction`] of a box (measured on the shipped examples: boxes
-/// 0.72–0.95, cylinders 0.22–0.52).
-pub const BOX_MIN_FLAT_FRACTION: f64 = 0.62;
-/// Rows above the lowest that still count as the flat bottom, px (at least 2 % of the blob height).
+/// Largest mismatch ([`fit::Fit::cost`]: the fraction of the region's hull area where it and the
+/// best solid's silhouette differ) that still names a shape; above it the shape is
+/// [`ShapeName::Object`]. The four solids fit rendered objects to 0.01–0.05 (JPEG edges, shading
+/// at the rim); the wrong solid of the four leaves 0.04–0.3.
+pub const MAX_SHAPE_MISMATCH: f64 = 0.12;
+/// Extra saturation object pixels of a coloured floor's hue need above the floor's own 90th
+/// percentile.
+pub const FLOOR_SATURATION_MARGIN: f32 = 0.12;
+/// Rows above the lowest that still count as the flat bottom, px (at least 2 % of the blob height;
+/// [`Blob::flat_bottom_fraction`]).
 pub const FLAT_TOLERANCE_PX: f64 = 2.0;
 
 /// Segmentation thresholds.
@@ -158,11 +204,13 @@ pub struct SegmentConfig {
     pub min_area_px: usize,
     /// Pixel boxes `[x0, y0, x1, y1]` to ignore (the robot).
     pub exclude_px: Vec<[f64; 4]>,
+    /// Raise the saturation needed by pixels of a coloured floor's hue (see the module doc).
+    pub floor_model: bool,
 }
 
 impl Default for SegmentConfig {
     fn default() -> Self {
-        Self { min_saturation: 0.45, min_value: 0.18, min_area_px: 150, exclude_px: Vec::new() }
+        Self { min_saturation: 0.45, min_value: 0.12, min_area_px: 150, exclude_px: Vec::new(), floor_model: true }
     }
 }
 
@@ -183,6 +231,8 @@ pub struct Blob {
     pub bottom_px: Vec<Option<u32>>,
     /// The pixels of the blob as indices `y * width + x` into the image.
     pub pixels: Vec<u32>,
+    /// The image width the indices refer to.
+    pub image_width: u32,
 }
 
 /// HSV of an RGB pixel: hue in degrees `[0, 360)`, saturation and value in `[0, 1]`.
@@ -204,39 +254,87 @@ pub fn hsv(rgb: [u8; 3]) -> (f32, f32, f32) {
     (h.rem_euclid(360.0), s, max)
 }
 
-const NONE: u8 = u8::MAX;
-
-/// Colour class of each pixel (`u8::MAX` for none), honouring the exclusions.
-fn classify(img: &RgbImage, cfg: &SegmentConfig) -> Vec<u8> {
-    let (w, h) = img.dimensions();
-    let mut out = vec![NONE; w as usize * h as usize];
-    for (x, y, p) in img.enumerate_pixels() {
-        let (fx, fy) = (f64::from(x), f64::from(y));
-        if cfg.exclude_px.iter().any(|b| fx >= b[0] && fx < b[2] && fy >= b[1] && fy < b[3]) {
-            continue;
-        }
-        let (hue, s, v) = hsv(p.0);
-        if s >= cfg.min_saturation && v >= cfg.min_value {
-            let c = ColourName::from_hue_deg(hue);
-            let idx = ColourName::ALL.iter().position(|&k| k == c).unwrap_or(0);
-            out[(y * w + x) as usize] = idx as u8;
-        }
-    }
-    out
+fn hue_distance(a: f32, b: f32) -> f32 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
 }
 
-/// Segment an image into coloured blobs, largest first.
-pub fn segment(img: &RgbImage, cfg: &SegmentConfig) -> Vec<Blob> {
-    let (w, h) = img.dimensions();
-    let class = classify(img, cfg);
-    let mut seen = vec![false; class.len()];
-    let mut blobs = Vec::new();
-    let mut stack = Vec::new();
-    for start in 0..class.len() {
-        if seen[start] || class[start] == NONE {
+/// A coloured floor: its hue (degrees) and the saturation its pixels stay below.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FloorColour {
+    /// The centre of the floor's hue window, degrees.
+    pub hue_deg: f32,
+    /// The 90th percentile of the saturation of pixels within 20° of it.
+    pub saturation_p90: f32,
+}
+
+/// The floor's colour, when the floor is coloured: the 30° hue window (of pixels with saturation
+/// ≥ 0.15) holding the most pixels, if it holds at least a quarter of all considered pixels.
+pub fn floor_colour(hsv_px: &[(f32, f32, f32)], usable: &[bool], min_value: f32) -> Option<FloorColour> {
+    let mut hist = [0usize; 72];
+    let mut total = 0usize;
+    for (p, &ok) in hsv_px.iter().zip(usable) {
+        if !ok || p.2 < min_value {
             continue;
         }
-        let c = class[start];
+        total += 1;
+        if p.1 >= 0.15 {
+            hist[((p.0 / 5.0) as usize).min(71)] += 1;
+        }
+    }
+    let (best, count) = (0..72).map(|i| (i, (0..6).map(|k| hist[(i + k) % 72]).sum::<usize>())).max_by_key(|&(_, c)| c)?;
+    if total == 0 || count * 4 < total {
+        return None;
+    }
+    let hue = (best as f32 * 5.0 + 15.0).rem_euclid(360.0);
+    let mut sats: Vec<f32> = hsv_px
+        .iter()
+        .zip(usable)
+        .filter(|(p, ok)| **ok && p.2 >= min_value && hue_distance(p.0, hue) <= 20.0)
+        .map(|(p, _)| p.1)
+        .collect();
+    if sats.is_empty() {
+        return None;
+    }
+    let k = ((sats.len() - 1) as f32 * 0.9) as usize;
+    let (_, p90, _) = sats.select_nth_unstable_by(k, f32::total_cmp);
+    Some(FloorColour { hue_deg: hue, saturation_p90: *p90 })
+}
+
+/// Which pixels are object pixels (see the module doc).
+fn object_pixels(img: &RgbImage, cfg: &SegmentConfig) -> (Vec<(f32, f32, f32)>, Vec<bool>) {
+    let (w, h) = img.dimensions();
+    let mut px = Vec::with_capacity(w as usize * h as usize);
+    let mut usable = Vec::with_capacity(px.capacity());
+    for (x, y, p) in img.enumerate_pixels() {
+        let (fx, fy) = (f64::from(x), f64::from(y));
+        usable.push(!cfg.exclude_px.iter().any(|b| fx >= b[0] && fx < b[2] && fy >= b[1] && fy < b[3]));
+        px.push(hsv(p.0));
+    }
+    let floor = if cfg.floor_model { floor_colour(&px, &usable, cfg.min_value) } else { None };
+    let mask = px
+        .iter()
+        .zip(&usable)
+        .map(|(&(hue, s, v), &ok)| {
+            let need = match floor {
+                Some(f) if hue_distance(hue, f.hue_deg) <= 25.0 => cfg.min_saturation.max(f.saturation_p90 + FLOOR_SATURATION_MARGIN).min(0.8),
+                _ => cfg.min_saturation,
+            };
+            ok && v >= cfg.min_value && s >= need
+        })
+        .collect();
+    (px, mask)
+}
+
+/// 4-connected components of `mask` (pixel indices), in scan order.
+fn components(mask: &[bool], w: u32, h: u32) -> Vec<Vec<u32>> {
+    let mut seen = vec![false; mask.len()];
+    let mut out = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..mask.len() {
+        if seen[start] || !mask[start] {
+            continue;
+        }
         let mut pixels = Vec::new();
         seen[start] = true;
         stack.push(start as u32);
@@ -245,7 +343,7 @@ pub fn segment(img: &RgbImage, cfg: &SegmentConfig) -> Vec<Blob> {
             let (x, y) = (i % w, i / w);
             let mut visit = |j: u32| {
                 let j = j as usize;
-                if !seen[j] && class[j] == c {
+                if !seen[j] && mask[j] {
                     seen[j] = true;
                     stack.push(j as u32);
                 }
@@ -263,10 +361,53 @@ pub fn segment(img: &RgbImage, cfg: &SegmentConfig) -> Vec<Blob> {
                 visit(i + w);
             }
         }
-        if pixels.len() < cfg.min_area_px {
+        out.push(pixels);
+    }
+    out
+}
+
+/// Segment an image into coloured blobs, largest first.
+pub fn segment(img: &RgbImage, cfg: &SegmentConfig) -> Vec<Blob> {
+    let (w, h) = img.dimensions();
+    let (px, mask) = object_pixels(img, cfg);
+    let mut blobs = Vec::new();
+    for region in components(&mask, w, h) {
+        if region.len() < cfg.min_area_px {
             continue;
         }
-        blobs.push(make_blob(ColourName::ALL[usize::from(c)], pixels, w));
+        // Colour names of the region's pixels.
+        let mut counts = [0usize; 8];
+        let names: Vec<usize> = region
+            .iter()
+            .map(|&i| {
+                let c = ColourName::from_hue_deg(px[i as usize].0);
+                let k = ColourName::ALL.iter().position(|&n| n == c).unwrap_or(0);
+                counts[k] += 1;
+                k
+            })
+            .collect();
+        let mut order: Vec<usize> = (0..8).collect();
+        order.sort_by_key(|&k| std::cmp::Reverse(counts[k]));
+        let (first, second) = (order[0], order[1]);
+        let far = hue_distance(ColourName::ALL[first].hue_centre_deg(), ColourName::ALL[second].hue_centre_deg()) >= 45.0;
+        if far && counts[second] * 5 >= region.len() {
+            // Two objects of different colours touching in the image: split by name.
+            for k in [first, second] {
+                let mut sub = vec![false; mask.len()];
+                for (&i, &n) in region.iter().zip(&names) {
+                    if n == k {
+                        sub[i as usize] = true;
+                    }
+                }
+                for part in components(&sub, w, h) {
+                    if part.len() >= cfg.min_area_px {
+                        blobs.push(make_blob(ColourName::ALL[k], part, w));
+                    }
+                }
+            }
+        } else {
+            blobs.push(make_blob(ColourName::ALL[first], region, w));
+        }
     }
     blobs.sort_by_key(|b| std::cmp::Reverse(b.area_px));
     blobs
@@ -295,73 +436,12 @@ fn make_blob(colour: ColourName, mut pixels: Vec<u32>, w: u32) -> Blob {
         bottom[k] = Some(bottom[k].map_or(y, |b| b.max(y)));
     }
     let n = pixels.len() as f64;
-    Blob { colour, area_px: pixels.len(), bbox_px: [x0, y0, x1, y1], centroid_px: [sx / n, sy / n], top_px: top, bottom_px: bottom, pixels }
-}
-
-/// Least-squares line fit `y = a + b x`; returns (a, b, sum of squared residuals).
-fn line_fit(pts: &[(f64, f64)]) -> (f64, f64, f64) {
-    let n = pts.len() as f64;
-    if pts.len() < 2 {
-        return (pts.first().map_or(0.0, |p| p.1), 0.0, 0.0);
-    }
-    let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
-    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    let b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-    let a = my - b * mx;
-    let sse = pts.iter().map(|p| (p.1 - a - b * p.0).powi(2)).sum();
-    (a, b, sse)
-}
-
-/// The best fit of an outline by two straight segments.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TwoSegmentFit {
-    /// RMS residual, px.
-    pub rms_px: f64,
-    /// Index of the first point of the second segment.
-    pub split: usize,
-    /// First segment `(a, b)` of `y = a + b x`.
-    pub first: (f64, f64),
-    /// Second segment.
-    pub second: (f64, f64),
-}
-
-/// Fit an outline (points `(x, y)` sorted by x) with two straight segments of at least 3 points.
-pub fn two_segment_fit(pts: &[(f64, f64)]) -> TwoSegmentFit {
-    let n = pts.len();
-    let (a, b, sse) = line_fit(pts);
-    let mut best = TwoSegmentFit { rms_px: (sse / n.max(1) as f64).sqrt(), split: n, first: (a, b), second: (a, b) };
-    if n < 6 {
-        return best;
-    }
-    for k in 3..=n - 3 {
-        let (a1, b1, e1) = line_fit(&pts[..k]);
-        let (a2, b2, e2) = line_fit(&pts[k..]);
-        let rms = ((e1 + e2) / n as f64).sqrt();
-        if rms < best.rms_px {
-            best = TwoSegmentFit { rms_px: rms, split: k, first: (a1, b1), second: (a2, b2) };
-        }
-    }
-    best
-}
-
-fn outline(blob: &Blob, bottom: bool) -> Vec<(f64, f64)> {
-    let prof = if bottom { &blob.bottom_px } else { &blob.top_px };
-    let n = prof.len();
-    // Drop the outermost 4 % of columns at each end (anti-aliasing, silhouette tips).
-    let trim = (n as f64 * 0.04).ceil() as usize;
-    prof.iter()
-        .enumerate()
-        .skip(trim)
-        .take(n.saturating_sub(2 * trim))
-        .filter_map(|(k, y)| y.map(|y| (f64::from(blob.bbox_px[0]) + k as f64, f64::from(y))))
-        .collect()
+    Blob { colour, area_px: pixels.len(), bbox_px: [x0, y0, x1, y1], centroid_px: [sx / n, sy / n], top_px: top, bottom_px: bottom, pixels, image_width: w }
 }
 
 impl Blob {
     /// The fraction of the blob's columns whose bottom lies within [`FLAT_TOLERANCE_PX`] of the
-    /// lowest row: a box's flat front edge spans most columns, a cylinder's elliptical base
-    /// touches the lowest row only near its middle.
+    /// lowest row (a box seen square-on has a flat front edge; a diagnostic, not the classifier).
     pub fn flat_bottom_fraction(&self) -> f64 {
         let rows: Vec<u32> = self.bottom_px.iter().flatten().copied().collect();
         let Some(&lowest) = rows.iter().max() else { return 0.0 };
@@ -369,20 +449,33 @@ impl Blob {
         rows.iter().filter(|&&y| f64::from(lowest - y) <= tol).count() as f64 / rows.len() as f64
     }
 
-    /// Box if the outlines are straight, cylinder if they are curved.
-    pub fn shape(&self) -> ShapeName {
-        if self.flat_bottom_fraction() >= BOX_MIN_FLAT_FRACTION {
-            ShapeName::Box
-        } else {
-            ShapeName::Cylinder
+    /// The convex hull of the blob's pixel squares (pixel `(x, y)` covers `[x − ½, x + ½]`).
+    pub fn hull_px(&self) -> Vec<[f64; 2]> {
+        let w = self.image_width.max(1);
+        let [_, y0, _, y1] = self.bbox_px;
+        let rows = (y1 - y0) as usize;
+        let mut span: Vec<Option<(u32, u32)>> = vec![None; rows];
+        for &i in &self.pixels {
+            let (x, y) = (i % w, i / w);
+            let k = (y - y0) as usize;
+            span[k] = Some(span[k].map_or((x, x), |(a, b)| (a.min(x), b.max(x))));
         }
+        let mut pts = Vec::with_capacity(rows * 4);
+        for (k, s) in span.iter().enumerate() {
+            if let Some((a, b)) = s {
+                let y = f64::from(y0) + k as f64;
+                let (l, r) = (f64::from(*a) - 0.5, f64::from(*b) + 0.5);
+                pts.extend([[l, y - 0.5], [l, y + 0.5], [r, y - 0.5], [r, y + 0.5]]);
+            }
+        }
+        fit::convex_hull(pts)
     }
 }
 
 /// An object's footprint on the ground, plan frame, m.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ObstacleShape {
-    /// A disc (cylinders).
+    /// A disc (cylinders, spheres, cones).
     Disc {
         /// Centre, m.
         centre: [f64; 2],
@@ -393,9 +486,9 @@ pub enum ObstacleShape {
     Rect {
         /// Centre, m.
         centre: [f64; 2],
-        /// Half extent along its own x (depth, away from the camera), m.
+        /// Half extent along its own x, m.
         half_depth_m: f64,
-        /// Half extent along its own y (the front edge), m.
+        /// Half extent along its own y, m.
         half_width_m: f64,
         /// Orientation of its own x axis in the plan frame, rad.
         yaw_rad: f64,
@@ -433,6 +526,33 @@ impl ObstacleShape {
             Self::Rect { half_depth_m, half_width_m, .. } => half_depth_m.hypot(half_width_m),
         }
     }
+
+    /// The footprint's outline as a polygon (a rectangle's 4 corners; a disc as a 32-gon that
+    /// holds the disc), counter-clockwise, m.
+    pub fn polygon_m(&self) -> Vec<[f64; 2]> {
+        match *self {
+            Self::Disc { centre, radius_m } => {
+                let n = 32;
+                let r = radius_m / (std::f64::consts::PI / f64::from(n)).cos();
+                (0..n)
+                    .map(|k| {
+                        let a = std::f64::consts::TAU * f64::from(k) / f64::from(n);
+                        [centre[0] + r * a.cos(), centre[1] + r * a.sin()]
+                    })
+                    .collect()
+            }
+            Self::Rect { centre, half_depth_m, half_width_m, yaw_rad } => {
+                let (s, c) = yaw_rad.sin_cos();
+                [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]
+                    .iter()
+                    .map(|(a, b)| {
+                        let (dx, dy) = (a * half_depth_m, b * half_width_m);
+                        [centre[0] + c * dx - s * dy, centre[1] + s * dx + c * dy]
+                    })
+                    .collect()
+            }
+        }
+    }
 }
 
 /// A segmented object placed on the ground.
@@ -448,10 +568,14 @@ pub struct GroundObject {
     pub bbox_px: [f64; 4],
     /// The footprint centre's projection into the image, px.
     pub image_px: [f64; 2],
-    /// The footprint on the ground.
+    /// The footprint on the ground (plan frame, m): what the motion planner keeps clear of.
     pub footprint: ObstacleShape,
     /// Estimated height, m.
     pub height_m: f64,
+    /// The fitted solid (for [`ShapeName::Object`]: the best of the four).
+    pub solid: Solid,
+    /// Every solid's mismatch ([`fit::Fit::cost`]), best first.
+    pub shape_costs: Vec<(ShapeName, f64)>,
     /// The blob it came from.
     pub blob: Blob,
 }
@@ -471,80 +595,37 @@ pub enum SceneError {
     },
 }
 
-fn ground(camera: &Camera, plan: &GroundPlane, x: f64, y: f64) -> Result<[f64; 2], PlanFrameError> {
-    let g = plan.ground_from_pixel(camera, &Point2::new(x, y))?;
-    Ok([g.x, g.y])
-}
-
-/// Place one blob on the ground.
+/// Place one blob on the ground: fit the four solids and keep the best (see the module doc).
 pub fn ground_object(blob: &Blob, camera: &Camera, plan: &GroundPlane) -> Result<GroundObject, SceneError> {
-    let shape = blob.shape();
-    let label = format!("{} {}", blob.colour.as_str(), shape.as_str());
-    let err = |source| SceneError::OffGround { label: label.clone(), bbox_px: blob.bbox_px, source };
-    let bottom = outline(blob, true);
     let [bx0, by0, bx1, by1] = blob.bbox_px.map(f64::from);
-    // The lowest outline point: the front of the object on the floor (pixel centre at +0.5).
-    let y_max = by1 - 0.5;
-    let (front_mid, front_dir, width_m) = match shape {
-        ShapeName::Box => {
-            let fit = two_segment_fit(&bottom);
-            // The front edge: the longer of the two bottom segments.
-            let (seg, (a, b)) = if fit.split * 2 >= bottom.len() {
-                (&bottom[..fit.split.min(bottom.len())], fit.first)
-            } else {
-                (&bottom[fit.split..], fit.second)
-            };
-            let (xa, xb) = (seg.first().map_or(bx0, |p| p.0), seg.last().map_or(bx1, |p| p.0 + 1.0));
-            let ga = ground(camera, plan, xa, a + b * xa + 0.5).map_err(err)?;
-            let gb = ground(camera, plan, xb, a + b * xb + 0.5).map_err(err)?;
-            let e = Vector2::new(gb[0] - ga[0], gb[1] - ga[1]);
-            let mid = [(ga[0] + gb[0]) / 2.0, (ga[1] + gb[1]) / 2.0];
-            // Normal of the front edge pointing away from the camera (the camera is at the origin).
-            let mut n = Vector2::new(-e.y, e.x).normalize();
-            if n.dot(&Vector2::new(mid[0], mid[1])) < 0.0 {
-                n = -n;
-            }
-            (mid, n, e.norm())
-        }
-        ShapeName::Cylinder => {
-            // Nearest point: the lowest outline column; diameter: the silhouette's width there.
-            let (xf, _) = bottom.iter().copied().fold((bx0, -1.0), |acc, p| if p.1 > acc.1 { p } else { acc });
-            let front = ground(camera, plan, xf + 0.5, y_max + 0.5).map_err(err)?;
-            let gl = ground(camera, plan, bx0, y_max).map_err(err)?;
-            let gr = ground(camera, plan, bx1, y_max).map_err(err)?;
-            let d = (gr[0] - gl[0]).hypot(gr[1] - gl[1]);
-            let n = Vector2::new(front[0], front[1]).normalize();
-            (front, n, d)
-        }
-    };
-    let half = width_m / 2.0;
-    let centre = [front_mid[0] + front_dir.x * half, front_mid[1] + front_dir.y * half];
+    let fallback_label = format!("{} object", blob.colour.as_str());
+    // The lowest row's pixels: their middle is the front of the object on the floor.
+    let lowest = by1 - 1.0;
+    let w = blob.image_width.max(1);
+    let xs: Vec<f64> = blob.pixels.iter().filter(|&&i| f64::from(i / w) == lowest).map(|&i| f64::from(i % w)).collect();
+    let bottom_x = if xs.is_empty() { (bx0 + bx1) / 2.0 } else { xs.iter().sum::<f64>() / xs.len() as f64 };
+    let start = fit::start_from(camera, plan, [bottom_x, lowest], [bx0 - 0.5, bx1 - 0.5], by0 - 0.5).ok_or_else(|| {
+        let source = plan
+            .ground_from_pixel(camera, &Point2::new(bottom_x, lowest + 0.5))
+            .err()
+            .unwrap_or(PlanFrameError::RayMissesPlane { u_px: bottom_x, v_px: lowest + 0.5, plane_z_m: 0.0, ray_dz: 0.0 });
+        SceneError::OffGround { label: fallback_label.clone(), bbox_px: blob.bbox_px, source }
+    })?;
+    let hull = blob.hull_px();
+    let mut fits: Vec<(ShapeName, Fit)> = [(ShapeName::Box, Kind::Box), (ShapeName::Cylinder, Kind::Cylinder), (ShapeName::Sphere, Kind::Sphere), (ShapeName::Cone, Kind::Cone)]
+        .into_iter()
+        .map(|(name, kind)| (name, fit::fit(kind, &hull, camera, plan, &start)))
+        .collect();
+    fits.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost));
+    let (best_name, best) = fits[0];
+    let shape = if best.cost <= MAX_SHAPE_MISMATCH { best_name } else { ShapeName::Object };
     let footprint = match shape {
-        ShapeName::Box => ObstacleShape::Rect {
-            centre,
-            half_depth_m: half,
-            half_width_m: half,
-            yaw_rad: front_dir.y.atan2(front_dir.x),
-        },
-        ShapeName::Cylinder => ObstacleShape::Disc { centre, radius_m: half },
+        ShapeName::Object => ObstacleShape::Disc { centre: best.solid.footprint().centre(), radius_m: best.solid.footprint().bounding_radius_m() },
+        _ => best.solid.footprint(),
     };
-    // Height: the back-top edge at `centre + half · dir` projects onto the blob's top row.
-    let back = Point3::new(centre[0] + front_dir.x * half, centre[1] + front_dir.y * half, 0.0);
-    let top_row = by0;
-    let (mut lo, mut hi) = (0.0_f64, 5.0_f64);
-    for _ in 0..50 {
-        let mid = (lo + hi) / 2.0;
-        let v = plan.pixel_from_plan(camera, &Point3::new(back.x, back.y, mid)).map(|p| p.y).unwrap_or(f64::NEG_INFINITY);
-        if v > top_row {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    let image_px = plan
-        .pixel_from_ground(camera, centre[0], centre[1])
-        .map(|p| [p.x, p.y])
-        .unwrap_or([(bx0 + bx1) / 2.0, y_max]);
+    let label = format!("{} {}", blob.colour.as_str(), shape.as_str());
+    let centre = footprint.centre();
+    let image_px = plan.pixel_from_ground(camera, centre[0], centre[1]).map(|p| [p.x, p.y]).unwrap_or([(bx0 + bx1) / 2.0, by1]);
     Ok(GroundObject {
         label,
         colour: blob.colour,
@@ -552,7 +633,9 @@ pub fn ground_object(blob: &Blob, camera: &Camera, plan: &GroundPlane) -> Result
         bbox_px: [bx0, by0, bx1, by1],
         image_px,
         footprint,
-        height_m: (lo + hi) / 2.0,
+        height_m: best.solid.height_m(),
+        solid: best.solid,
+        shape_costs: fits.iter().map(|(n, f)| (*n, f.cost)).collect(),
         blob: blob.clone(),
     })
 }
@@ -580,12 +663,15 @@ mod tests {
         assert_eq!(ColourName::from_hue_deg(hsv([140, 40, 190]).0), ColourName::Purple);
         let (_, s, _) = hsv([168, 163, 152]);
         assert!(s < 0.2, "concrete floor is unsaturated: {s}");
+        assert_eq!(ShapeName::parse("ball"), Some(ShapeName::Sphere));
+        assert_eq!(ShapeName::parse("cones"), Some(ShapeName::Cone));
+        assert_eq!(ShapeName::parse("object"), None);
     }
 
     #[test]
-    fn squares_and_discs_are_told_apart_and_counted() {
-        // A 40x40 square and a disc of radius 25 on grey.
-        let mut img = RgbImage::from_pixel(200, 100, image::Rgb([128, 128, 128]));
+    fn regions_are_split_by_colour_and_counted() {
+        // A 40x40 square and a disc of radius 25 on grey, and a red and a green square touching.
+        let mut img = RgbImage::from_pixel(300, 100, image::Rgb([128, 128, 128]));
         for y in 30..70 {
             for x in 20..60 {
                 img.put_pixel(x, y, image::Rgb([200, 20, 20]));
@@ -598,25 +684,50 @@ mod tests {
                 }
             }
         }
+        for y in 30..60 {
+            for x in 220..280 {
+                img.put_pixel(x, y, if x < 250 { image::Rgb([200, 20, 20]) } else { image::Rgb([20, 180, 30]) });
+            }
+        }
         let blobs = segment(&img, &SegmentConfig::default());
-        assert_eq!(blobs.len(), 2);
-        let red = blobs.iter().find(|b| b.colour == ColourName::Red).unwrap();
+        assert_eq!(blobs.len(), 4, "{:?}", blobs.iter().map(|b| (b.colour, b.bbox_px)).collect::<Vec<_>>());
+        let red = blobs.iter().find(|b| b.colour == ColourName::Red && b.bbox_px[0] == 20).unwrap();
         assert_eq!((red.area_px, red.bbox_px), (1600, [20, 30, 60, 70]));
-        assert_eq!(red.shape(), ShapeName::Box);
-        let blue = blobs.iter().find(|b| b.colour == ColourName::Blue).unwrap();
-        assert_eq!(blue.shape(), ShapeName::Cylinder, "flat {}", blue.flat_bottom_fraction());
+        assert!((fit::area(&red.hull_px()) - 1600.0).abs() < 1e-9);
+        assert!(blobs.iter().any(|b| b.colour == ColourName::Green && b.bbox_px == [250, 30, 280, 60]));
         // Excluding the square's region removes it.
         let cfg = SegmentConfig { exclude_px: vec![[0.0, 0.0, 100.0, 100.0]], ..SegmentConfig::default() };
-        assert_eq!(segment(&img, &cfg).len(), 1);
+        assert_eq!(segment(&img, &cfg).len(), 3);
     }
 
     #[test]
-    fn footprint_distances() {
+    fn a_coloured_floor_is_not_an_object_but_a_stronger_colour_on_it_is() {
+        // An orange-brown "wood" floor (saturation 0.45-0.52) with an orange square (0.95) on it.
+        let mut img = RgbImage::from_fn(300, 200, |x, y| {
+            let k = ((x * 7 + y * 13) % 10) as u8;
+            image::Rgb([150 + k, 105 + k / 2, 75 + k / 3])
+        });
+        for y in 40..80 {
+            for x in 80..120 {
+                img.put_pixel(x, y, image::Rgb([240, 115, 12]));
+            }
+        }
+        let blobs = segment(&img, &SegmentConfig::default());
+        assert_eq!(blobs.len(), 1, "{:?}", blobs.iter().map(|b| (b.colour, b.bbox_px, b.area_px)).collect::<Vec<_>>());
+        assert_eq!((blobs[0].colour, blobs[0].bbox_px), (ColourName::Orange, [80, 40, 120, 80]));
+        let off = SegmentConfig { floor_model: false, ..SegmentConfig::default() };
+        assert!(segment(&img, &off)[0].area_px > 10_000, "without the floor model the floor is a blob");
+    }
+
+    #[test]
+    fn footprint_distances_and_polygons() {
         let d = ObstacleShape::Disc { centre: [1.0, 0.0], radius_m: 0.5 };
         assert!((d.distance([3.0, 0.0]) - 1.5).abs() < 1e-12);
+        assert!(d.polygon_m().iter().all(|p| d.distance(*p) >= -1e-12));
         let r = ObstacleShape::Rect { centre: [0.0, 0.0], half_depth_m: 1.0, half_width_m: 0.5, yaw_rad: std::f64::consts::FRAC_PI_2 };
         assert!((r.distance([0.0, 2.0]) - 1.0).abs() < 1e-12);
         assert!((r.distance([1.5, 0.0]) - 1.0).abs() < 1e-12);
         assert!((r.distance([0.0, 0.0]) + 0.5).abs() < 1e-12);
+        assert!(r.polygon_m().iter().all(|p| r.distance(*p).abs() < 1e-12));
     }
 }
