@@ -10,21 +10,31 @@
 //!
 //! Steps:
 //! 1. **Scene** — the image is resized and cropped to the frame size; objects are segmented and
-//!    placed on the ground ([`crate::offline::scene`]), the robot's pixels left out.
-//! 2. **Motion** — the goal lies `stop_distance_m` in front of the target's surface on the line
-//!    from the robot (or the nearest free bearing around it); every object is an obstacle
-//!    inflated by the robot's half width plus a clearance (the task's `clearance_m` for the
-//!    objects to avoid, 5 cm for the rest); ground the camera does not see is blocked. The path
-//!    and its timing come from [`crate::offline::motion::motion`], within 90 % of the robot's limits. A
-//!    task without a target drives 1.5 m along the asked turn.
-//! 3. **Rendering** — the robot is removed (each row of its box filled from the floor beside it on
-//!    the same row, i.e. at the same depth, with feathered seams); its appearance (the pixels that
-//!    differ from that filled floor: a matte) is pasted at every frame's pose, scaled to the image
-//!    box of the robot's body box projected at that pose — perspective-correct size from the
-//!    ground geometry, and an extent that follows the heading (a robot turning sideways gets
-//!    wider and shorter). What a 2-D composite cannot do: show the robot's side or front — the
-//!    pixels are always those of the captured view, stretched. Objects nearer to the camera than
-//!    the robot are drawn over it.
+//!    fitted as solids on the ground ([`crate::offline::scene`]: colour, shape, footprint,
+//!    height), the robot's pixels left out.
+//! 2. **Motion** — [`crate::offline::motion::timing::plan_motion`]: the goal is the robot's centre
+//!    on the line from its start to the target, `stop_distance_m` between its front and the
+//!    target's footprint (or the nearest free bearing around it); every object's footprint is an
+//!    obstacle inflated by the robot's half width plus a clearance (the task's `clearance_m` for
+//!    the objects to avoid, 5 cm for the rest); ground the camera does not see is blocked; the
+//!    robot drives off along its heading and comes in straight along the approach line; all
+//!    within 90 % of the robot's limits. A task without a target drives 1.5 m along the asked
+//!    turn. A motion that does not end (with 0.5 s at rest) within `frames` is dreamt at 0.4 m/s,
+//!    else at 90 % of the robot's speed limit, else in a longer clip of up to `max_frames`
+//!    frames that ends with 0.75 s at rest — a world model is asked to show the whole action.
+//! 3. **Rendering** — the robot is removed (each row of its box, grown by a few pixels around the
+//!    detection, filled from the floor beside it on the same row, i.e. at the same depth, with
+//!    feathered seams); its appearance (the pixels inside its detected box that differ from that
+//!    filled floor: a matte) is pasted at every frame's pose, its box drawn as the **body box
+//!    projected at that pose** — perspective-correct size from the ground geometry, an extent that
+//!    follows the heading (a robot turning sideways gets wider and shorter), and the box the
+//!    extraction's ground fit expects there. The box mapped is the start pose's body box when it
+//!    explains the detection (IoU ≥ 0.85: a robot file with the robot's outline; frame 0 is then
+//!    the photo), else the detection itself, so that a tape-measured robot file still gives a
+//!    dream whose robot is measured the way it is drawn (the robot then moves from its photo box
+//!    to the start's body box in frame 0). What a 2-D composite cannot do: show the robot's side or
+//!    front — the pixels are always those of the captured view, stretched. Objects nearer to the
+//!    camera than the robot are drawn over it.
 //! 4. **Generated-video look** (optional, seeded): a slow camera drift (sub-pixel shifts, so
 //!    the frames are no longer exactly the first camera's, as in a generated video), Gaussian
 //!    blur, sensor-like noise and stronger H.264 compression.
@@ -50,6 +60,10 @@ use super::faults::{self, DreamFault, FaultPlan};
 
 /// The model name in every [`Dream`] this backend makes.
 pub const MODEL: &str = "builtin-classical (A* path + 2-D compositing; a classical stand-in for Cosmos-Predict 2.5, not a world model)";
+/// Below this IoU between the photo's detected robot box and the start pose's body box, the
+/// robot is drawn from its detected box (see the rendering step in the module doc).
+const SOURCE_BOX_MIN_IOU: f64 = 0.85;
+
 fn box_iou(a: [f64; 4], b: [f64; 4]) -> f64 {
     let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
     let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
@@ -600,7 +614,7 @@ impl Dreamer for BuiltinDreamer {
                         l.frames.push(crate::offline::motion::TimedPose { t, ..last });
                     }
                 }
-                l.completes_in_video = l.trajectory.len() <= n;
+                l.completes_in_video = l.trajectory.len() + REST_FRAMES <= n;
                 eprintln!("builtin dreamer: the motion takes {:.1} s at the robot's pace; dreaming {n} frames instead of {}", l.trajectory.last().map_or(0.0, |p| p.t), cfg.frames);
                 motion = l;
             }
@@ -611,7 +625,7 @@ impl Dreamer for BuiltinDreamer {
         }
         if !motion.completes_in_video {
             eprintln!(
-                "WARNING: builtin dreamer: the motion takes {:.1} s, longer than the {:.1} s video; the dream ends before the robot stops",
+                "WARNING: builtin dreamer: the motion takes {:.1} s; the {:.1} s video ends before the robot has been at rest for 0.5 s",
                 motion.trajectory.last().map_or(0.0, |p| p.t),
                 (motion.frames.len().max(1) - 1) as f64 / cfg.fps
             );
@@ -636,13 +650,20 @@ impl Dreamer for BuiltinDreamer {
         let mut background = frame0.clone();
         fill_from_sides(&mut background, hole, &keep_out, &protect);
         let sprite = cut_sprite(&frame0, &background, hole, &protect, detected);
-        // The photo's detected robot box is drawn as the body box of each pose (the box the
-        // extraction's ground fit expects there; the robot's pixels span the detection), so that
-        // even a robot file that is only a tape-measured box gives a dream whose robot is
-        // measured the way it is drawn. Without a detection (a known pose), the start's body box.
+        // Which box of the photo is drawn as the body box of each pose (the box the extraction's
+        // ground fit expects there): the start pose's body box when it explains the detection (a
+        // robot file with the robot's outline: the first frame is then the photo), else the
+        // detection itself — the robot's pixels span it — so that a robot file that is only a
+        // tape-measured box still gives a dream whose robot is measured the way it is drawn.
         let overlap = detected.map_or(1.0, |d| box_iou(d, b0));
-        let source_box = detected.unwrap_or(b0);
-        eprintln!("builtin dreamer: the robot's detected box and the start pose's body box overlap by IoU {overlap:.2}");
+        let source_box = match detected {
+            Some(d) if overlap < SOURCE_BOX_MIN_IOU => d,
+            _ => b0,
+        };
+        eprintln!(
+            "builtin dreamer: the robot's detected box and the start pose's body box overlap by IoU {overlap:.2}{}",
+            if source_box == b0 { "" } else { "; drawing the robot from its detected box" }
+        );
         // fault=slide: an object (not the target, when there is another) is cut out of the
         // background and drawn sliding sideways.
         let slider = (fault == Some(DreamFault::Slide)).then(|| slide_object(&objects, req.task)).flatten().map(|j| {
@@ -695,11 +716,7 @@ impl Dreamer for BuiltinDreamer {
             }
             let n = motion.frames.len();
             let draws = faults::draws_robot(fault, i, n);
-            if i == 0 && draws && source_box != b0 && faults::size_factor(fault, 0, n) == 1.0 {
-                // The first frame is the photo, as a world model's first frame is its input image
-                // (the robot drawn from its detected box snaps to the start's body box in frame 1).
-                frame = frame0.clone();
-            } else if let Some(to) = body_box_px(&camera, &plan_frame, req.robot, pose.x, pose.y, pose.yaw).filter(|_| draws) {
+            if let Some(to) = body_box_px(&camera, &plan_frame, req.robot, pose.x, pose.y, pose.yaw).filter(|_| draws) {
                 composite(&mut frame, &sprite, source_box, faults::scale_box(to, faults::size_factor(fault, i, n)), &occ);
             }
             if cfg.drift_px > 0.0 {

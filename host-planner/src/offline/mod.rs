@@ -1,10 +1,12 @@
 //! What only the offline stand-ins use (the built-in refiner and dreamer, `refine::builtin` and
 //! `dream::builtin`): nothing after the dream reads these.
 //!
-//! * [`scene`] — colour segmentation of the scene image and the objects it finds, on the ground
-//!   (in: the photo, its camera; out: objects with pixel boxes and plan-frame footprints, m);
+//! * [`scene`] — colour segmentation of the scene image and the objects it finds, fitted as
+//!   solids on the ground (in: the photo, its camera; out: objects with colour, shape, pixel
+//!   boxes, plan-frame footprints and heights, m);
 //! * [`motion`] — the robot's motion for the built-in dreamer: grid A* + smoothing around the
-//!   inflated obstacles on the ground plane ([`motion`]), and its timing within the robot's limits
+//!   inflated footprints on the ground plane ([`motion`], with the objects that close the way when
+//!   there is none), and the goal, approach and timing within the robot's limits
 //!   ([`motion::timing`]) (in: start, goal, obstacles in the plan frame, m; out: a timed path, s,
 //!   m, rad);
 //! * [`body_box_px`] — where the robot's body box appears in the photo at a ground pose (the

@@ -13,20 +13,28 @@
 //!   slowly / quickly / at N m/s; stop N m (or cm) before / in front of / short of X; keep N m
 //!   clearance; turn / curve / keep left or right. Objects are named by colour and/or shape
 //!   ("the blue box", "the green one", "the cylinder").
-//! * **Grounding**: objects by colour segmentation ([`crate::offline::scene`]) placed on the ground with
-//!   the camera file; the robot by the YOLO detector ([`crate::detect`]). If the detector cannot
+//! * **Grounding**: objects by colour segmentation and a fit of four solids (box, cylinder,
+//!   sphere, cone; "object" when none fits) standing on the ground plane the camera file defines
+//!   ([`crate::offline::scene`]: colour, shape, footprint and height in metres); the robot by the
+//!   YOLO detector ([`crate::detect`]), looked for again in 20 overlapping crops of 0.6 × the
+//!   photo (seen 1.7× larger) when the whole photo shows none. If the detector cannot
 //!   run (no model file, no ONNX Runtime) and a [`KnownRobotPose`] was given — or, by default,
 //!   a `scene.json` lies beside the scene image (the shipped examples' metadata, of which only
 //!   the robot's pose is read) — that pose is used instead and a `WARNING` says so on stderr and
 //!   in the task's provenance and robot label — never silently.
 //! * **Robot heading**: a detection box does not tell which way the robot faces; the built-in
 //!   assumes it faces away from the camera (plan +x), as in the paper's third-person setups and
-//!   every shipped example. A known pose carries its own heading. Either way the robot's
+//!   every shipped example; the unseen-style scenes (`host-planner/eval/unseen-scenes/`) hold
+//!   it to robots turned up to ±20° from that. A known pose carries its own heading. Either way the robot's
 //!   grounding carries it in [`SceneObject::heading_rad`] (what `dream::builtin` starts the
 //!   robot with), and its label states it for people (`"(heading N°)"`).
 //!
 //! A command it cannot ground fails with [`RefineError::NotGrounded`], naming what is missing and
-//! what was found: "no blue object found in the scene; found: red box, green cylinder".
+//! what was found: "no blue object found in the scene; found: red box, green cylinder". A target
+//! the built-in dreamer's motion cannot reach ([`crate::offline::motion::timing::plan_motion`])
+//! fails here too, with what is in the way and by how much: "builtin refiner: the red box cannot
+//! be reached: no collision-free path … the way is closed by the green cylinder (0.11 m short of
+//! the 0.35 m the robot's centre must keep from it) …".
 
 
 use hw_config::robot::RobotKind;

@@ -2,20 +2,33 @@
 //! motion the built-in dreamer (`dream::builtin`) renders.
 //!
 //! In: the start pose and a goal point in the **plan frame** (m, rad), obstacle footprints
-//! ([`crate::offline::scene::ObstacleShape`]) each with its clearance, the robot's half width, and a test for
-//! the ground points the camera sees. Out: a smoothed polyline ([`plan`]) and a trajectory of
-//! timed poses ([`time_parametrize`]; s, m, rad).
+//! ([`crate::offline::scene::ObstacleShape`]: the fitted box rectangles and discs) each with its
+//! clearance, the robot's half width, and a test for the ground points the camera sees. Out: a
+//! smoothed polyline ([`plan`], or [`way`] + [`smooth`] for a polyline joined from pieces) and a
+//! trajectory of timed poses ([`time_parametrize`]; s, m, rad); or why there is none.
 //!
 //! Method: an occupancy grid ([`PlannerConfig::resolution_m`]) in which a cell is blocked when it
-//! lies within `half_width + clearance` of an obstacle (the obstacles inflated by the robot's
-//! footprint) or outside the camera's view; 8-connected A* (Euclidean heuristic, an optional
-//! penalty for the side the command did not ask for); string pulling by line of sight on the grid;
-//! then Chaikin corner cutting, each round kept only if the curve stays collision-free, so the
-//! curvature is finite. Both kinds of robot in this project can turn in place, so the trajectory
-//! is: turn in place to the path's first heading, follow the path with the heading along its
-//! tangent (what a differential drive can do), turn in place to face the target. Speeds are limited
-//! by the cruise speed, by `ω_max / |κ|` on curves, and by the acceleration and deceleration
-//! limits (a forward–backward pass); angular rates by `max_angular_rad_s` with trapezoidal ramps.
+//! lies within `half_width + clearance` of an obstacle's footprint (the obstacles inflated by the
+//! robot's footprint) or outside the camera's view; 8-connected A* (Euclidean heuristic, an
+//! optional penalty for the side the command did not ask for); string pulling by line of sight on
+//! the grid; then Chaikin corner cutting, each cut kept only if the curve stays clear of the exact
+//! inflation (checked every 2 cm), so the curvature is finite and no smoothed path enters an
+//! inflated footprint. Both kinds of robot in this project can turn in place, so the trajectory
+//! is: turn in place to the path's first heading (none when the path starts along the robot's
+//! heading, as the built-in dreamer's do), follow the path with the heading along its tangent
+//! (what a differential drive can do), turn in place to face the target. Speeds are limited by the
+//! cruise speed, by `ω_max / |κ|` on curves, and by the acceleration and deceleration limits (a
+//! forward–backward pass); angular rates by `max_angular_rad_s` with trapezoidal ramps.
+//!
+//! **When there is no way**: a goal inside an inflation names the object and how much too close
+//! the goal is ([`PlanError::GoalBlocked`]); a start and goal that are not connected name the
+//! objects that close the way and the room each lacks ([`PlanError::NoPath`], [`explain_no_path`]:
+//! every obstacle's required distance is scaled down until a way exists, and along that way each
+//! obstacle it passes closer than the full distance is reported with the shortfall), e.g. (the
+//! unit test's two posts 0.5 m apart, a 0.6 m wide robot, 5 cm clearance) "no collision-free path
+//! from (0.00, 0.00) to (4.00, 0.00) m: the way is closed by the green cylinder (0.11 m short of
+//! the 0.35 m the robot's centre must keep from it) and the blue cylinder (0.09 m short of the
+//! 0.35 m …)" (the gap lacks 0.2 m in all; the grid's 4 cm cells share it unevenly).
 
 pub mod timing;
 

@@ -84,7 +84,7 @@ pub struct DreamMotion {
     pub obstacles: Vec<Obstacle>,
     /// The goal, m.
     pub goal: [f64; 2],
-    /// Whether the motion ends within the video.
+    /// Whether the motion ends within the video with at least 0.5 s at rest after it.
     pub completes_in_video: bool,
 }
 
@@ -302,7 +302,10 @@ pub fn plan_motion(
     let dt = 1.0 / cfg.fps;
     let trajectory = time_parametrize(&path, start_yaw, Some(final_yaw), speed, &robot.limits, cfg.limit_fraction, dt);
     let n = cfg.frames as usize;
-    let completes_in_video = trajectory.len() <= n;
+    // Done with half a second at rest before the clip ends (the dream check's `at_rest` looks at
+    // the last 0.5 s of the track).
+    let rest = (0.5 * cfg.fps).round() as usize;
+    let completes_in_video = trajectory.len() + rest <= n;
     let last = trajectory.last().copied().unwrap_or(TimedPose { t: 0.0, x: start[0], y: start[1], yaw: start_yaw });
     let frames = (0..n)
         .map(|i| {
