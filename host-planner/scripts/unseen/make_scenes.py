@@ -37,7 +37,9 @@ around it is the stopping region.
 Frames: the plan frame of the README's "Frames and units" (ground under the camera, +x along the
 optical axis, +y left, +z up; m, rad). Deterministic: every random draw comes from a generator
 seeded with (SEED, scene index); scenes that fail a check (something outside the view, objects
-overlapping in the image, no room to stop or pass) are redrawn from the same generator.
+overlapping in the image, no room to stop or pass) are redrawn from the same generator. The
+layouts and truth.json are reproduced exactly; the images to within rendering noise (Mesa's
+llvmpipe rasteriser is not bit-exact from run to run).
 """
 
 from __future__ import annotations
