@@ -5,6 +5,8 @@
 
 mod python_common;
 
+use python_common::ci;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -12,7 +14,9 @@ use std::process::Command;
 fn run_mcap_decodes_with_the_python_readers_and_holds_the_plan() {
     let Some(py) = python_common::python_with("mcap, mcap_ros2") else { return };
     if host_planner::detect::runtime::find_onnxruntime(None).is_err() || Command::new("ffmpeg").arg("-version").output().is_err() {
-        println!("SKIPPED: ONNX Runtime or ffmpeg is missing");
+        let why = "ONNX Runtime or ffmpeg is missing";
+        assert!(!ci::ci(), "CI is set and {why}");
+        println!("SKIPPED: {why}");
         return;
     }
     let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join("ugv-red-blue");

@@ -1,7 +1,7 @@
 //! Shared by the Python cross-check tests: find an interpreter with the packages a check needs.
 
 #[path = "../../../tests/support/ci.rs"]
-mod ci;
+pub mod ci;
 
 use std::process::Command;
 
