@@ -131,6 +131,35 @@ pub struct RefusedFormat {
     pub message: String,
 }
 
+/// Where to stop relative to the target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopSide {
+    /// On the robot's side of the target ("to", "in front of"): the default.
+    #[default]
+    Front,
+    /// Beside it ("next to", "beside"), on the side nearer the robot's way (the turn's side when
+    /// one is asked).
+    Beside,
+    /// On its far side ("behind", "the far side of").
+    Behind,
+    /// Right at it ("stop at", "right at"): on the near side, 5 cm from it unless a stop distance
+    /// is given.
+    At,
+}
+
+impl StopSide {
+    /// The word used in prompts and messages.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StopSide::Front => "front",
+            StopSide::Beside => "beside",
+            StopSide::Behind => "behind",
+            StopSide::At => "at",
+        }
+    }
+}
+
 /// The refined task: prompt text for the dreamer plus structured intent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -149,6 +178,14 @@ pub struct RefinedTask {
     pub speed_m_s: Option<f64>,
     /// Distance to stop short of the target, m.
     pub stop_distance_m: Option<f64>,
+    /// Which side of the target to stop on (the built-in refiner's reading of "behind X", "next
+    /// to X", "stop at X"; a VLM's reply leaves it at the default and says it in the prompt).
+    #[serde(default)]
+    pub stop_side: StopSide,
+    /// "Come back", "towards the camera": no target; drive back towards the camera, stopping
+    /// where the robot is still in view.
+    #[serde(default)]
+    pub come_back: bool,
     /// Which way the motion bends.
     pub turn: TurnDirection,
     /// How much it bends, degrees (magnitude, 0–180), if stated.

@@ -10,6 +10,8 @@
 //!   shows and the plan follows) from the scene's image and plain command: a motion is planned in
 //!   at least 95 % of the scenes, its end lies within 0.10 m of the truth's intended stopping
 //!   point (median at most 0.05 m), and no path crosses a true footprint.
+//! * `stop_sides_and_coming_back` — "behind", "next to", "right at" and "come back towards the
+//!   camera" on every other scene: the motion ends on the asked side at the asked gap.
 //! * `plan_makes_plans_on_a_slice` — `dreamtonav plan` end to end (dream, extraction, dream check)
 //!   on a few scenes.
 //!
@@ -190,11 +192,61 @@ fn closest_approach(path: &[[f64; 2]], fp: &ObstacleShape) -> f64 {
     best
 }
 
+/// What the built-in refiner makes of `command` on the scene in `dir` and the motion the built-in
+/// dreamer plans for it (its objects found the same way): the task, the motion and the start.
+fn refine_and_move(
+    refiner: &host_planner::refine::builtin::BuiltinRefiner,
+    dir: &Path,
+    command: &str,
+) -> Result<(host_planner::refine::RefinedTask, host_planner::offline::motion::timing::DreamMotion, [f64; 2]), String> {
+    use host_planner::offline::motion::timing::{plan_motion, MotionConfig};
+    use host_planner::refine::{CancelToken, ObjectRole, RefineRequest, Refiner};
+    let t = truth(dir);
+    let camera_cfg = hw_config::CameraConfig::load(dir.join("camera.toml")).unwrap();
+    let robot = hw_config::RobotConfig::load(dir.join("robot.toml")).unwrap();
+    let image = image_of(dir, &t);
+    let bytes = std::fs::read(&image).unwrap();
+    let cancel = CancelToken::new();
+    let req = RefineRequest { scene_path: &image, scene_bytes: &bytes, command, robot: &robot, camera: &camera_cfg, cancel: &cancel };
+    let task = refiner.refine(&req).map_err(|e| format!("refine: {e}"))?;
+    let camera = Camera::from_config(&camera_cfg);
+    let plan = GroundPlane::from_config(&camera_cfg).unwrap();
+    let img = image::load_from_memory(&bytes).unwrap().to_rgb8();
+    let r = task.grounding.iter().find(|g| g.role == ObjectRole::Robot).unwrap();
+    let b = r.object.bbox_px.unwrap();
+    let seg = SegmentConfig { exclude_px: vec![[b[0] - 6.0, b[1] - 6.0, b[2] + 6.0, b[3] + 6.0]], ..SegmentConfig::default() };
+    let (gx, gy) = ((b[2] - b[0]) / 6.0, (b[3] - b[1]) / 6.0);
+    let w = img.width();
+    let objects: Vec<_> = find_objects(&img, &camera, &plan, &seg)
+        .into_iter()
+        .filter(|o| {
+            let inside = o.blob.pixels.iter().filter(|&&i| {
+                let (x, y) = (f64::from(i % w), f64::from(i / w));
+                x >= b[0] - gx && x < b[2] + gx && y >= b[1] - gy && y < b[3] + gy
+            });
+            inside.count() * 2 < o.blob.area_px
+        })
+        .collect();
+    let start = r.object.ground_m.unwrap();
+    let motion = plan_motion(&task, &objects, &camera, &plan, &robot, start, r.object.heading_rad.unwrap_or(0.0), &MotionConfig::default())
+        .map_err(|e| format!("motion: {e}"))?;
+    Ok((task, motion, start))
+}
+
+/// The closest approach of `path` to any true footprint of the scene: (label, gap m).
+fn closest_true(t: &serde_json::Value, path: &[[f64; 2]]) -> (String, f64) {
+    t["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| (o["label"].as_str().unwrap().to_string(), closest_approach(path, &true_footprint(o))))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap()
+}
+
 #[test]
 fn refined_motion_stops_where_the_command_says() {
-    use host_planner::offline::motion::timing::{plan_motion, MotionConfig};
     use host_planner::refine::builtin::{BuiltinRefiner, BuiltinRefinerConfig};
-    use host_planner::refine::{CancelToken, ObjectRole, RefineRequest, Refiner};
     if !detector_ready("the refiner + motion check", false) {
         return;
     }
@@ -206,45 +258,11 @@ fn refined_motion_stops_where_the_command_says() {
         let t = truth(&dir);
         let name = t["scene"].as_str().unwrap().to_string();
         let command = t["command"].as_str().unwrap();
-        let camera_cfg = hw_config::CameraConfig::load(dir.join("camera.toml")).unwrap();
-        let robot = hw_config::RobotConfig::load(dir.join("robot.toml")).unwrap();
-        let image = image_of(&dir, &t);
-        let bytes = std::fs::read(&image).unwrap();
-        let cancel = CancelToken::new();
-        let req = RefineRequest { scene_path: &image, scene_bytes: &bytes, command, robot: &robot, camera: &camera_cfg, cancel: &cancel };
-        let task = match refiner.refine(&req) {
-            Ok(task) => task,
-            Err(e) => {
-                println!("{name:26} FAIL refine: {e}");
-                failures.push(format!("{name}: refine: {e}"));
-                continue;
-            }
-        };
-        // What the built-in dreamer plans for this task (its objects found the same way).
-        let camera = Camera::from_config(&camera_cfg);
-        let plan = GroundPlane::from_config(&camera_cfg).unwrap();
-        let img = image::load_from_memory(&bytes).unwrap().to_rgb8();
-        let r = task.grounding.iter().find(|g| g.role == ObjectRole::Robot).unwrap();
-        let b = r.object.bbox_px.unwrap();
-        let seg = SegmentConfig { exclude_px: vec![[b[0] - 6.0, b[1] - 6.0, b[2] + 6.0, b[3] + 6.0]], ..SegmentConfig::default() };
-        let (gx, gy) = ((b[2] - b[0]) / 6.0, (b[3] - b[1]) / 6.0);
-        let w = img.width();
-        let objects: Vec<_> = find_objects(&img, &camera, &plan, &seg)
-            .into_iter()
-            .filter(|o| {
-                let inside = o.blob.pixels.iter().filter(|&&i| {
-                    let (x, y) = (f64::from(i % w), f64::from(i / w));
-                    x >= b[0] - gx && x < b[2] + gx && y >= b[1] - gy && y < b[3] + gy
-                });
-                inside.count() * 2 < o.blob.area_px
-            })
-            .collect();
-        let start = r.object.ground_m.unwrap();
-        let motion = match plan_motion(&task, &objects, &camera, &plan, &robot, start, r.object.heading_rad.unwrap_or(0.0), &MotionConfig::default()) {
+        let (task, motion, start) = match refine_and_move(&refiner, &dir, command) {
             Ok(m) => m,
             Err(e) => {
-                println!("{name:26} FAIL motion: {e}");
-                failures.push(format!("{name}: motion: {e}"));
+                println!("{name:26} FAIL {e}");
+                failures.push(format!("{name}: {e}"));
                 continue;
             }
         };
@@ -254,13 +272,7 @@ fn refined_motion_stops_where_the_command_says() {
         let err = (end[0] - goal[0]).hypot(end[1] - goal[1]);
         let start_err = (start[0] - f(&t["robot"]["x_m"])).hypot(start[1] - f(&t["robot"]["y_m"]));
         let target_ok = task.target.as_ref().map(|x| x.label.as_str()) == t["target"].as_str();
-        let closest = t["objects"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|o| (o["label"].as_str().unwrap().to_string(), closest_approach(&motion.path, &true_footprint(o))))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap();
+        let closest = closest_true(&t, &motion.path);
         println!(
             "{name:26} end error {err:.3} m (start error {start_err:.3} m), target {}, closest to a true footprint {:+.3} m ({}); \"{command}\"",
             task.target.as_ref().map_or("none", |x| x.label.as_str()),
@@ -292,6 +304,72 @@ fn refined_motion_stops_where_the_command_says() {
     assert!(f64::from(made) >= 0.95 * f64::from(total), "motion planned in {made} of {total} scenes");
     assert!(within == errors.len() && med <= 0.05, "end error median {med:.3} m, {within} of {} within 0.10 m", errors.len());
     assert!(crossings.is_empty(), "{crossings:?}");
+}
+
+/// "Behind", "next to", "right at" and "come back" on every other scene (s01, s03, …), with the scene's own
+/// target: the built-in refiner's task and the dreamer's motion end on the asked side of the true
+/// footprint, at the asked gap (0.30 m, "at": 0.05 m; ± 0.12 m between the robot's true body box
+/// and the footprint), never crossing a true footprint; coming back ends at least 0.3 m nearer
+/// the camera. At least 85 % of the cases must be planned and every planned one right.
+#[test]
+fn stop_sides_and_coming_back() {
+    use host_planner::refine::builtin::{BuiltinRefiner, BuiltinRefinerConfig};
+    if !detector_ready("the stop-side check", false) {
+        return;
+    }
+    let refiner = BuiltinRefiner::new(BuiltinRefinerConfig { fallback_to_scene_metadata: false, ..BuiltinRefinerConfig::default() });
+    let (mut cases, mut planned, mut wrong) = (0usize, 0usize, Vec::new());
+    for dir in scenes().into_iter().skip(1).step_by(2) {
+        let t = truth(&dir);
+        let name = t["scene"].as_str().unwrap().to_string();
+        let target = t["target"].as_str().unwrap();
+        let fp = t["objects"].as_array().unwrap().iter().find(|o| o["label"] == target).map(true_footprint).unwrap();
+        let half_l = f(&t["robot"]["body_measured_m"]["length_m"]) / 2.0;
+        let robot0 = [f(&t["robot"]["x_m"]), f(&t["robot"]["y_m"])];
+        let kind = hw_config::RobotConfig::load(dir.join("robot.toml")).unwrap().kind;
+        let verb = if kind == hw_config::robot::RobotKind::Quadruped { "walk" } else { "drive" };
+        let commands = [
+            ("behind", format!("{verb} behind the {target}")),
+            ("beside", format!("stop next to the {target}")),
+            ("at", format!("{verb} to the {target} and stop right at it")),
+            ("back", "come back towards the camera".to_string()),
+        ];
+        for (side, command) in commands {
+            cases += 1;
+            let (task, motion, start) = match refine_and_move(&refiner, &dir, &command) {
+                Ok(m) => m,
+                Err(e) => {
+                    println!("{name:26} {side:7} not planned: {e}");
+                    continue;
+                }
+            };
+            planned += 1;
+            let end = *motion.path.last().unwrap();
+            let c = fp.centre();
+            // The end's bearing about the target, against the direction from the robot to it.
+            let toward = (c[1] - robot0[1]).atan2(c[0] - robot0[0]);
+            let bearing = shared_types::geometry::wrap_angle_rad((end[1] - c[1]).atan2(end[0] - c[0]) - (toward + std::f64::consts::PI));
+            let gap = fp.distance(end) - half_l;
+            let closest = closest_true(&t, &motion.path);
+            let (ok, what) = match side {
+                "behind" => (bearing.abs() > 2.3 && (gap - 0.30).abs() <= 0.12, format!("bearing {:.0}°, gap {gap:.3} m", bearing.to_degrees())),
+                "beside" => ((bearing.abs() - 1.571).abs() < 0.6 && (gap - 0.30).abs() <= 0.12, format!("bearing {:.0}°, gap {gap:.3} m", bearing.to_degrees())),
+                "at" => (bearing.abs() < 0.6 && (gap - 0.05).abs() <= 0.12, format!("bearing {:.0}°, gap {gap:.3} m", bearing.to_degrees())),
+                _ => {
+                    let nearer = start[0].hypot(start[1]) - end[0].hypot(end[1]);
+                    (task.come_back && nearer >= 0.3, format!("{nearer:.2} m nearer the camera"))
+                }
+            };
+            let ok = ok && closest.1 >= 0.0;
+            println!("{name:26} {side:7} {} {what}, closest to a true footprint {:+.3} m ({}); \"{command}\"", if ok { "ok  " } else { "FAIL" }, closest.1, closest.0);
+            if !ok {
+                wrong.push(format!("{name} {side}: {what}, closest {:+.3} m", closest.1));
+            }
+        }
+    }
+    println!("stop sides: planned {planned} of {cases}, wrong {}", wrong.len());
+    assert!(planned as f64 >= 0.85 * cases as f64, "planned {planned} of {cases}");
+    assert!(wrong.is_empty(), "{wrong:#?}");
 }
 
 /// `dreamtonav plan` end to end on every 12th scene (s00, s12, s24): the built-in refiner and

@@ -10,8 +10,10 @@
 //! * **Parsing** ([`parse_command`]) understands: go / drive / navigate / move / walk / head /
 //!   approach / reach (to) X; follow X; avoid / keep clear of / stay away from / go around /
 //!   steer clear of Y (lists with commas and "and"; "the obstacles" means every other object);
-//!   slowly / quickly / at N m/s; stop N m (or cm) before / in front of / short of X; keep N m
-//!   clearance; turn / curve / keep left or right. Objects are named by colour and/or shape
+//!   slowly / quickly / at N m/s; stop N m (or cm) before / in front of / short of X; stop
+//!   behind / next to / at X (the task's `stop_side`); come back / towards the camera
+//!   (`come_back`); keep N m clearance; turn / curve / keep left or right
+//!   ([`super::command`] has the whole grammar). Objects are named by colour and/or shape
 //!   ("the blue box", "the green one", "the cylinder").
 //! * **Grounding**: objects by colour segmentation and a fit of four solids (box, cylinder,
 //!   sphere, cone; "object" when none fits) standing on the ground plane the camera file defines
@@ -428,15 +430,8 @@ impl Refiner for BuiltinRefiner {
                 found: objects.iter().map(|o| o.label.clone()).collect(),
             });
         }
-        if target_idx.is_none() && parsed.turn.is_none() {
-            return Err(RefineError::NotGrounded {
-                missing: format!(
-                    "the command asks to come back towards the camera, which the built-in refiner does not plan yet; understood: {} (name a destination, e.g. \"drive to the blue box\")",
-                    parsed.understood()
-                ),
-                found: objects.iter().map(|o| o.label.clone()).collect(),
-            });
-        }
+        // No target: a turn, or coming back towards the camera.
+        let come_back = target_idx.is_none() && parsed.home;
         // Ground the objects to avoid: each named one (every match), those to pass between, or all.
         let mut avoid_idx: Vec<usize> = Vec::new();
         for r in parsed.avoid.iter().chain(&parsed.between) {
@@ -457,7 +452,14 @@ impl Refiner for BuiltinRefiner {
 
         // Speeds and distances.
         let vmax = req.robot.limits.max_linear_m_s;
-        let stop_m = parsed.stop_m.unwrap_or(if parsed.follow { 0.5 } else { cfg.default_stop_m });
+        let stop_side = if target_idx.is_some() && !parsed.follow { parsed.stop_side } else { StopSide::Front };
+        let stop_m = parsed.stop_m.unwrap_or(if parsed.follow {
+            0.5
+        } else if stop_side == StopSide::At {
+            AT_STOP_M
+        } else {
+            cfg.default_stop_m
+        });
         let clearance_m = parsed.clearance_m.unwrap_or(cfg.default_clearance_m);
         let yaw0 = robot_fix.yaw_rad;
         let approach_m = target_idx.map_or(1.5, |i| {
@@ -523,7 +525,11 @@ impl Refiner for BuiltinRefiner {
             RobotKind::DiffDrive => "drives",
             RobotKind::Quadruped => "walks",
         };
-        let mut prompt = format!("The robot {verb} forward at {speed:.2} m/s");
+        let mut prompt = if come_back {
+            format!("The robot turns and {verb} back towards the camera at {speed:.2} m/s")
+        } else {
+            format!("The robot {verb} forward at {speed:.2} m/s")
+        };
         if !curve_around.is_empty() && turn != TurnDirection::Straight {
             prompt.push_str(&format!(", curving {} by {turn_deg:.0}° to avoid {}", turn.as_str(), list(&curve_around)));
         } else if turn != TurnDirection::Straight {
@@ -535,7 +541,15 @@ impl Refiner for BuiltinRefiner {
         }
         match target_idx {
             Some(ti) if parsed.follow => prompt.push_str(&format!(", following the {} and stopping {stop_m:.2} m behind it.", objects[ti].label)),
-            Some(ti) => prompt.push_str(&format!(", then stops {stop_m:.2} m in front of the {}.", objects[ti].label)),
+            Some(ti) => {
+                let l = &objects[ti].label;
+                prompt.push_str(&match stop_side {
+                    StopSide::Front => format!(", then stops {stop_m:.2} m in front of the {l}."),
+                    StopSide::Beside => format!(", then stops {stop_m:.2} m beside the {l}, facing it."),
+                    StopSide::Behind => format!(", goes round the {l} and stops {stop_m:.2} m behind it, on its far side."),
+                    StopSide::At => format!(", then stops right at the {l}."),
+                })
+            }
             None => prompt.push_str(", then stops."),
         }
         prompt.push_str(" The camera is static; the scene is otherwise unchanged.");
@@ -580,6 +594,8 @@ impl Refiner for BuiltinRefiner {
             clearance_m: Some(clearance_m),
             speed_m_s: Some(speed),
             stop_distance_m: target_idx.map(|_| stop_m),
+            stop_side,
+            come_back,
             turn,
             turn_deg: (turn != TurnDirection::Straight).then_some(turn_deg),
             grounding,
@@ -597,6 +613,9 @@ impl Refiner for BuiltinRefiner {
         Ok(task)
     }
 }
+
+/// The stop distance of "stop at X" when none is given, m: close, not touching.
+pub const AT_STOP_M: f64 = 0.05;
 
 /// Raise a default speed (never an asked one) until the built-in dreamer's motion fits in a
 /// Cosmos-length dream (93 frames at 16 fps), within 90 % of the robot's speed limit; the prompt

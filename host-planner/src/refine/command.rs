@@ -32,6 +32,7 @@
 //! understood and the closest form the grammar knows.
 
 use crate::offline::scene::{ColourName, GroundObject, ShapeName};
+pub use crate::task::StopSide;
 use crate::task::TurnDirection;
 
 /// Which of several matching objects a command means.
@@ -169,21 +170,6 @@ pub enum SpeedWord {
     Fast,
     /// "at N m/s".
     Exact(f64),
-}
-
-/// Where to stop relative to the target.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StopSide {
-    /// On the robot's side of the target ("to", "in front of"): the default.
-    #[default]
-    Front,
-    /// Beside it ("next to", "beside").
-    Beside,
-    /// On its far side ("behind", "the far side of").
-    Behind,
-    /// Right at it ("stop at", "right at"): the stop distance is 0 unless one is given.
-    At,
 }
 
 /// What a command asks for, before grounding.

@@ -78,6 +78,8 @@ mod tests {
             clearance_m: None,
             speed_m_s: None,
             stop_distance_m: None,
+            stop_side: crate::task::StopSide::Front,
+            come_back: false,
             turn: TurnDirection::Straight,
             turn_deg: None,
             grounding: vec![],

@@ -133,6 +133,8 @@ impl TaskReply {
             clearance_m: self.clearance_m,
             speed_m_s: self.speed_m_s,
             stop_distance_m: self.stop_distance_m,
+            stop_side: crate::task::StopSide::Front,
+            come_back: false,
             turn: self.turn,
             turn_deg: self.turn_deg,
             grounding: self

@@ -253,6 +253,8 @@ pub fn task(prompt: &str) -> host_planner::refine::RefinedTask {
         clearance_m: Some(0.3),
         speed_m_s: Some(0.4),
         stop_distance_m: Some(0.3),
+        stop_side: host_planner::task::StopSide::Front,
+        come_back: false,
         turn: TurnDirection::Straight,
         turn_deg: None,
         grounding: vec![],

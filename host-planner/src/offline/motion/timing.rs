@@ -5,7 +5,12 @@
 //! **Where it stops.** The goal is the robot's body-box centre on the straight line from its
 //! start to the centre of the target's footprint, where the robot's front (half its length ahead
 //! of the centre) is `stop_distance_m` from the footprint (the refiner's default: 0.30 m); when
-//! that spot is taken, the nearest free bearing around the target (5° steps). **How it gets
+//! that spot is taken, the nearest free bearing around the target (5° steps). The task's
+//! `stop_side` turns that line about the target: `behind` puts the spot on the far side (the way
+//! comes round the target), `beside` a quarter turn to the side nearer the robot's heading (or
+//! the asked turn's side); `at` is the near side with the stop distance it was given (5 cm by
+//! default). A task that comes back (`come_back`) stops on the line from the start to the ground
+//! under the camera, at the farthest free point that keeps the robot in view. **How it gets
 //! there.** Every object is an obstacle: its footprint ([`crate::offline::scene::GroundObject`])
 //! inflated by the robot's half width plus a clearance (the task's `clearance_m` for the objects
 //! it names to avoid, 5 cm for the others, 2 cm for the target); ground the camera does not see is
@@ -15,14 +20,15 @@
 //! then straight in: the robot ends on the line, facing the target, and the whole polyline is
 //! smoothed once ([`super::smooth`]). The way first tried keeps the stop distance from the target
 //! all along (so a way round an obstacle comes round to the goal); failing that, one that may come
-//! closer is cut where it first reaches the stop distance. A task without a target drives 1.5 m along the asked
-//! turn. When no way exists the error names the objects that close it and by how much
+//! closer is cut where it first reaches the stop distance (in front of or at the target only).
+//! A task without a target drives 1.5 m along the asked turn. When no way exists the error names the objects that close it and by how much
 //! ([`super::explain_no_path`]).
 
 
 use super::{point_free, segment_free, smooth, time_parametrize, way, Obstacle, PlanError, PlanRequest, PlannerConfig, TimedPose};
 use crate::geometry::{Camera, GroundPlane};
-use crate::task::{RefinedTask, TurnDirection};
+use crate::task::{RefinedTask, StopSide, TurnDirection};
+use shared_types::geometry::wrap_angle_rad;
 use crate::offline::scene::{ObstacleShape, GroundObject};
 
 /// Video length and limit margin of a motion.
@@ -65,6 +71,14 @@ pub enum MotionError {
         blocked_by: Option<String>,
         /// How much too close to it that spot is, m.
         short_by_m: Option<f64>,
+    },
+    /// Coming back towards the camera: too little free ground in view between the robot and it.
+    #[error("cannot come back towards the camera: only {room_m:.2} m of free ground in view lies between the robot and the camera (at least {needed_m:.2} m needed)")]
+    NoRoomToComeBack {
+        /// The free way in view, m.
+        room_m: f64,
+        /// The least, m.
+        needed_m: f64,
     },
     /// The planner found no path.
     #[error("cannot plan the motion: {0}")]
@@ -127,6 +141,39 @@ fn approach_way(probe: &PlanRequest<'_>, start: [f64; 2], start_yaw: f64, goal: 
     }
     path.dedup();
     Ok(smooth(&PlanRequest { start, goal, ..*probe }, path, cfg))
+}
+
+/// How far from the edge of the camera's view the robot's centre stops when it comes back, m
+/// (beyond half its length).
+const COME_BACK_MARGIN_M: f64 = 0.3;
+/// The least distance worth coming back, m.
+const COME_BACK_MIN_M: f64 = 0.3;
+
+/// Where "come back towards the camera" stops: on the line from the start to the ground under
+/// the camera (the plan frame's origin), the farthest free point whose neighbourhood (half the
+/// robot's length and a margin, [`COME_BACK_MARGIN_M`]) is still in view; facing the camera.
+fn come_back_goal(probe: &PlanRequest<'_>, start: [f64; 2], half_l: f64) -> Result<([f64; 2], f64), MotionError> {
+    let dist = start[0].hypot(start[1]);
+    let u = [-start[0] / dist.max(1e-9), -start[1] / dist.max(1e-9)];
+    let keep = half_l + COME_BACK_MARGIN_M;
+    let at = |s: f64| [start[0] + s * u[0], start[1] + s * u[1]];
+    let ok = |s: f64| (probe.in_bounds)(at(s + keep)) && point_free(probe, at(s));
+    let step = 0.05;
+    let mut best = None;
+    let mut s = step;
+    while s < dist - keep {
+        if !(probe.in_bounds)(at(s + keep)) {
+            break;
+        }
+        if ok(s) {
+            best = Some(s);
+        }
+        s += step;
+    }
+    match best {
+        Some(s) if s >= COME_BACK_MIN_M => Ok((at(s), u[1].atan2(u[0]))),
+        _ => Err(MotionError::NoRoomToComeBack { room_m: best.unwrap_or(0.0), needed_m: COME_BACK_MIN_M }),
+    }
 }
 
 /// Find the target's footprint among the segmented objects (nearest to its ground position).
@@ -196,7 +243,26 @@ pub fn plan_motion(
         Some((fp, _)) => {
             let c = fp.centre();
             let stop = task.stop_distance_m.unwrap_or(0.3);
-            let base = (c[1] - start[1]).atan2(c[0] - start[0]);
+            let toward = (c[1] - start[1]).atan2(c[0] - start[0]);
+            // The spot's direction from the robot's side of the target: the near side, the far
+            // side, or beside it (the asked turn's side, else the nearer of the two).
+            let base = match task.stop_side {
+                StopSide::Front | StopSide::At => toward,
+                StopSide::Behind => toward + std::f64::consts::PI,
+                StopSide::Beside => {
+                    let half = std::f64::consts::FRAC_PI_2;
+                    match task.turn {
+                        TurnDirection::Left => toward - half,
+                        TurnDirection::Right => toward + half,
+                        TurnDirection::Straight => {
+                            // Both sides are as far from the start; the one nearer the robot's
+                            // heading (a target to its left: the target's right side).
+                            let target_left_of_heading = wrap_angle_rad(toward - start_yaw) > 0.0;
+                            if target_left_of_heading { toward + half } else { toward - half }
+                        }
+                    }
+                }
+            };
             let spot = |ang: f64| {
                 let u = [ang.cos(), ang.sin()];
                 // Centre-to-surface distance along −u, by bisection on the signed distance.
@@ -246,6 +312,7 @@ pub fn plan_motion(
                 }
             }
         }
+        None if task.come_back => come_back_goal(&probe, start, half_l)?,
         None => {
             let deg = task.turn_deg.unwrap_or(if side == 0.0 { 0.0 } else { 90.0 });
             let heading = start_yaw + side * deg.to_radians();
@@ -272,7 +339,9 @@ pub fn plan_motion(
     };
     // Stop where the path first comes within the stop distance of the target (a path that went
     // around something may reach that distance before the planned goal, from another side).
-    if let Some((fp, _)) = &target {
+    // Not beside or behind it: those come round the target on purpose.
+    let cut_at_first_reach = matches!(task.stop_side, StopSide::Front | StopSide::At);
+    if let (Some((fp, _)), true) = (&target, cut_at_first_reach) {
         let reach = task.stop_distance_m.unwrap_or(0.3) + half_l;
         let gap = |p: [f64; 2]| fp.distance(p) - reach;
         // A centimetre of slack: the goal itself lies on the stop distance.
