@@ -157,8 +157,10 @@ pub struct Thresholds {
     pub accel_margin: f64,
     /// The window the speed, yaw rate and acceleration are measured over, s (default 0.5 s).
     pub rate_window_s: f64,
-    /// A jump between consecutive raw measurements beyond `max(teleport_speed_factor ×
-    /// max_linear_m_s × dt, teleport_min_m)` is a teleport (defaults 3 and 0.25 m).
+    /// A lasting jump — between the medians of the [`TELEPORT_WINDOW`] raw measurements before a
+    /// frame and of that frame's and the next ones — beyond `max(teleport_speed_factor ×
+    /// max_linear_m_s × Δt, teleport_min_m)`, Δt between the windows' middle frames, is a
+    /// teleport (defaults 3 and 0.25 m). One wild measurement moves neither median.
     pub teleport_speed_factor: f64,
     /// See `teleport_speed_factor`, m.
     pub teleport_min_m: f64,
@@ -521,20 +523,21 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
         amax <= alim,
         format!("top acceleration {amax:.2} m/s² at t = {amax_t:.2} s (limit {:.2} m/s² × {:.1})", e.limits.max_accel_m_s2, th.accel_margin),
     ));
-    // Teleports: jumps between consecutive raw measurements.
+    // Teleports: a jump that lasts. The median of the TELEPORT_WINDOW raw measurements before each
+    // one against the median of it and the next ones: a robot that jumps stays where it jumped
+    // to, while one wild detection (a glitch the filter rejects) moves neither median.
+    let raw: Vec<(usize, (f64, f64))> = f.iter().enumerate().filter_map(|(i, x)| x.measured_xy_m.map(|m| (i, m))).collect();
     let mut jump = (0.0f64, 0usize, 0.0f64);
-    let mut prev: Option<(usize, (f64, f64))> = None;
-    for (i, x) in f.iter().enumerate() {
-        if let Some(m) = x.measured_xy_m {
-            if let Some((j, p)) = prev {
-                let d = (m.0 - p.0).hypot(m.1 - p.1);
-                let allowed = (th.teleport_speed_factor * e.limits.max_linear_m_s * (i - j) as f64 * dt).max(th.teleport_min_m);
-                let excess = d / allowed;
-                if excess > jump.0 {
-                    jump = (excess, i, d);
-                }
-            }
-            prev = Some((i, m));
+    for k in 1..raw.len() {
+        let before = &raw[k.saturating_sub(TELEPORT_WINDOW)..k];
+        let after = &raw[k..(k + TELEPORT_WINDOW).min(raw.len())];
+        let (b, a) = (median_xy(before), median_xy(after));
+        let frames = after[after.len() / 2].0 - before[before.len() / 2].0;
+        let d = (a.0 - b.0).hypot(a.1 - b.1);
+        let allowed = (th.teleport_speed_factor * e.limits.max_linear_m_s * frames as f64 * dt).max(th.teleport_min_m);
+        let excess = d / allowed;
+        if excess > jump.0 {
+            jump = (excess, raw[k].0, d);
         }
     }
     checks.push(check(
@@ -544,7 +547,7 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
         "× allowed jump",
         jump.0 <= 1.0,
         format!(
-            "largest jump between measurements {:.2} m into frame {} ({:.2} × the allowed max(3 × top speed × Δt, {:.2} m))",
+            "largest lasting jump {:.2} m into frame {} (median of {TELEPORT_WINDOW} measurements on each side; {:.2} × the allowed max(3 × top speed × Δt, {:.2} m))",
             jump.2, jump.1, jump.0, th.teleport_min_m
         ),
     ));
@@ -709,6 +712,17 @@ pub fn expectation_from_task(
 
 /// See [`expectation_from_task`], m.
 pub const TARGET_SLACK_M: f64 = 0.3;
+/// Raw measurements on each side of a frame whose medians the teleport check compares.
+pub const TELEPORT_WINDOW: usize = 3;
+
+/// The component-wise median of some points (the upper middle for an even count).
+fn median_xy(points: &[(usize, (f64, f64))]) -> (f64, f64) {
+    let mut xs: Vec<f64> = points.iter().map(|p| p.1 .0).collect();
+    let mut ys: Vec<f64> = points.iter().map(|p| p.1 .1).collect();
+    xs.sort_by(f64::total_cmp);
+    ys.sort_by(f64::total_cmp);
+    (xs[xs.len() / 2], ys[ys.len() / 2])
+}
 /// See [`expectation_from_task`], m.
 pub const MIN_OBJECT_RADIUS_M: f64 = 0.05;
 
@@ -818,6 +832,15 @@ mod tests {
                 m.1 += 0.8;
             }
         }
+        assert!(failed(&run(&f, None, &[])).contains(&CheckKind::Teleport));
+        // One wild measurement (0.8 m off for a frame, a detection glitch) is not a teleport; a
+        // jump that lasts four frames is.
+        let mut f = good();
+        f[40].measured_xy_m.as_mut().unwrap().1 += 0.8;
+        assert!(!failed(&run(&f, None, &[])).contains(&CheckKind::Teleport));
+        f[41].measured_xy_m.as_mut().unwrap().1 += 0.8;
+        f[42].measured_xy_m.as_mut().unwrap().1 += 0.8;
+        f[43].measured_xy_m.as_mut().unwrap().1 += 0.8;
         assert!(failed(&run(&f, None, &[])).contains(&CheckKind::Teleport));
         // Grows: the size ratio climbs to 1.6 along the clip.
         let mut f = good();
