@@ -244,6 +244,7 @@ fn build_report(
         detection: DetectionSummary { frames: n, detected: found.detected, bridged: found.bridged, detection_rate: found.detected as f64 / n as f64, classes: inputs.classes.clone(), search: seen.crop },
         camera_motion: summarize(&seen.poses),
         trajectory: trajectory.stats,
+        start_heading: trajectory.start_heading,
         path: PathSummary {
             length_m: path.length_m(),
             duration_s: path.duration_s(),

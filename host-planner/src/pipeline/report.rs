@@ -43,6 +43,8 @@ pub struct Report {
     pub camera_motion: MotionSummary,
     /// The trajectory's counts (detected, bridged, interpolated, rejected, …).
     pub trajectory: TrajectoryStats,
+    /// The robot's heading at the start of the clip (the plan's start yaw) and how it was found.
+    pub start_heading: Option<crate::trajectory::StartHeading>,
     /// The planned path.
     pub path: PathSummary,
     /// The error against the ground truth, when there is one.
