@@ -106,7 +106,7 @@ pub fn run(a: &DemoArgs) -> ExitCode {
         return execute(a, &p.robot, outcome);
     }
     if !a.json {
-        println!("demo done: open {}/overlay.png, plot.png and annotated.mp4; send the plan with `dreamtonav send --robot HOST:7450 --key robot.key {}/plan.json`", a.out.display(), a.out.display());
+        println!("demo done: open {}/report.html (or overlay.png, plot.png and annotated.mp4); send the plan with `dreamtonav send --robot HOST:7450 --key robot.key {}/plan.json`", a.out.display(), a.out.display());
     }
     ExitCode::SUCCESS
 }
@@ -149,7 +149,7 @@ fn execute(a: &DemoArgs, robot_file: &Path, mut outcome: ExtractOutcome) -> Exit
         Err(code) => return code,
     };
     outcome.report.execution = Some(report.clone());
-    if let Err(e) = outcome.report.write(&a.out.join("report.json")) {
+    if let Err(e) = outcome.report.write(&a.out.join("report.json")).and_then(|()| host_planner::report::html::write_run(&a.out).map(drop)) {
         return fail(a.json, exit_code::OUTPUT_FAILED, &e.to_string());
     }
     let reached = report.reached();
@@ -161,7 +161,7 @@ fn execute(a: &DemoArgs, robot_file: &Path, mut outcome: ExtractOutcome) -> Exit
             "  {} after {:.1} s: tracking RMS {:.3} m (max {:.3} m) against the plan, final error {:.3} m from the goal (tolerance {:.3} m)",
             report.end_state, report.duration_s, report.tracking_rms_m, report.tracking_max_m, report.final_error_m, report.goal_tolerance_m
         );
-        println!("demo done: open {0}/executed_vs_plan.png (executed against planned), {0}/plot.png, overlay.png and annotated.mp4", a.out.display());
+        println!("demo done: open {0}/report.html, {0}/executed_vs_plan.png (executed against planned), {0}/plot.png, overlay.png and annotated.mp4", a.out.display());
     }
     if reached { ExitCode::SUCCESS } else { ExitCode::from(exit_code::EXECUTION_FAILED) }
 }

@@ -5,7 +5,8 @@
 //!   settings of `plan`, and the `dtn-robot` binary.
 //! * Out: per trial, the plan's folder and an [`Trial`] row; for the run, [`EvalReport`] —
 //!   `eval.json` (every trial), `table.md` (this system beside the paper's Table I) and
-//!   `grid.png` (one top-down panel per trial: objects, plan, true path).
+//!   `grid.png` (one top-down panel per trial: objects, plan, true path) and `report.html` (the
+//!   table and the trial grid as a self-contained page, [`crate::report::html::write_eval`]).
 //!
 //! A trial is the whole chain: refine → dream → dream check → extract → plan
 //! ([`crate::pipeline::from_scene::plan_from_scene`], seed = the trial's index), then the plan
@@ -231,6 +232,7 @@ pub fn run_eval(req: EvalRequest<'_>) -> Result<EvalReport, EvalError> {
     std::fs::write(req.out.join("eval.json"), json).map_err(|e| out_err(&req.out.join("eval.json"), &e))?;
     std::fs::write(req.out.join("table.md"), table::markdown(&report.rows)).map_err(|e| out_err(&req.out.join("table.md"), &e))?;
     table::grid(&report.trials, req.scenarios, &req.out.join("grid.png")).map_err(|e| out_err(&req.out.join("grid.png"), &e))?;
+    crate::report::html::write_eval(req.out, &report).map_err(|e| out_err(&req.out.join(crate::report::html::REPORT_HTML), &e))?;
     Ok(report)
 }
 

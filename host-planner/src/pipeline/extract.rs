@@ -198,7 +198,9 @@ pub fn extract(mut req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineEr
         plan_file.rejected = Some(verification.summary());
     }
     write_bytes(&staging.plan_path("plan.json", rejected)?, plan_file.to_json().as_bytes())?;
-    let files = staging.commit()?;
+    let mut files = staging.commit()?;
+    // The review page reads the committed folder (a rejected run's page shows why).
+    files.push(crate::report::html::write_run(req.out)?);
     if rejected {
         return Err(PipelineError::DreamRejected { out: req.out.to_path_buf(), verification: Box::new(verification) });
     }

@@ -375,6 +375,7 @@ fn dream_candidates(req: &mut PlanRequest<'_>, servers: &[Server], task: &crate:
     }
     outcome.report.candidates = candidates;
     crate::report::write_bytes(&req.out.join("report.json"), outcome.report.to_json().map_err(PipelineError::from)?.as_bytes()).map_err(PipelineError::from)?;
+    crate::report::html::write_run(req.out).map_err(PipelineError::from)?;
     Ok(outcome)
 }
 

@@ -13,6 +13,7 @@
 //! | `annotated.mp4` | every frame with the detection box, the ground contact point and the path so far |
 //! | `plot.png` | top-down x–y view: trajectory, planned path, measurements, truth, first camera's axes |
 //! | `report.json` | everything else: inputs, per-stage timings, detection rate, camera motion and reprojection errors, filter counts, the path, and the error against ground truth when the dream has it |
+//! | `report.html` | the review page of all of the above, self-contained, opens offline ([`html`]); written after the others are in place |
 //!
 //! Everything is written into a hidden staging folder inside `DIR` ([`Staging`]) and renamed into
 //! place at the end, `plan.json` last; a run that fails removes the staging folder, and any
@@ -20,6 +21,7 @@
 //! plan in `DIR` is always a whole plan of the latest successful run.
 
 pub mod draw;
+pub mod html;
 pub mod plot;
 
 use std::io::Write;
