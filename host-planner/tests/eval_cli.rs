@@ -52,6 +52,11 @@ fn one_trial_produces_the_table_and_a_broken_scenario_is_named() {
     let table = std::fs::read_to_string(out.join("table.md")).unwrap();
     assert!(table.contains("| quadruped-course |") && table.contains("| overall |") && table.contains("23/30"), "{table}");
     assert!(out.join("grid.png").is_file());
+    // The eval's review page: the table and the trial grid, each trial linking to its own page.
+    let page = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(page.contains("\"kind\":\"eval\"") && page.contains("\"name\":\"quadruped-course\""), "the table's rows are on the page");
+    assert!(page.contains("\"plan_path\":[["), "the trial grid's paths are on the page");
+    assert!(!page.contains("src=\"http") && !page.contains("href=\"http"), "nothing from the network");
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).unwrap()).unwrap();
     let t = &v["trials"][0];
     println!("EVAL-FIGURE quadruped-course trial 0: {t}");

@@ -71,11 +71,12 @@ fn demo_execute_plans_drives_the_simulated_robot_and_reports_it() {
     // Generous bounds (a simulated plant with lag and slip; debug build on a small machine):
     // the follower's own figures live in robot-runtime's tests.
     assert!(rms < 0.10 && fin < 0.20, "{e}");
-    for f in ["plan.json", "plan.bin", "trajectory.csv", "report.json", "executed.csv", "executed_vs_plan.png"] {
+    for f in ["plan.json", "plan.bin", "trajectory.csv", "report.json", "report.html", "executed.csv", "executed_vs_plan.png"] {
         assert!(out.join(f).is_file(), "{f} missing in {}", out.display());
     }
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["execution"]["end_state"], "reached", "report.json: {}", report["execution"]);
+    check_report_html(&out, &report);
     let executed = std::fs::read_to_string(out.join("executed.csv")).unwrap();
     assert!(executed.starts_with("t,x,y,yaw\n") && executed.lines().count() > 50, "{}", &executed[..executed.len().min(200)]);
     let _ = std::fs::remove_dir_all(&out);
@@ -97,4 +98,28 @@ fn demo_execute_without_the_robot_runtime_is_exit_8_and_keeps_the_plan() {
     let plan = host_planner::link::plan_file::PlanFile::load(&out.join("plan.json")).unwrap();
     assert!(plan.to_plan("plan.json").is_ok());
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// The demo's report.html: self-contained (nothing loaded from the network), a few hundred KB at
+/// most, and carrying this run's plan, checks and execution.
+fn check_report_html(out: &Path, report: &serde_json::Value) {
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    println!("report.html: {} bytes (annotated.mp4 beside it: {} bytes)", html.len(), std::fs::metadata(out.join("annotated.mp4")).map_or(0, |m| m.len()));
+    assert!(html.len() < 400_000, "report.html is {} bytes", html.len());
+    let lower = html.to_ascii_lowercase();
+    for attr in ["src=", "href=", "url(", "@import"] {
+        for (i, _) in lower.match_indices(attr) {
+            let after = lower[i + attr.len()..].trim_start_matches(['"', '\'', ' ']);
+            assert!(!after.starts_with("http:") && !after.starts_with("https:") && !after.starts_with("//"), "report.html loads from the network: {}", &html[i..(i + 80).min(html.len())]);
+        }
+    }
+    assert!(lower.contains("src: d.video") || html.contains("\"video\":\"annotated.mp4\""), "the video is referenced beside the page");
+    assert!(html.contains("data:image/png;base64,"), "the scene is embedded");
+    let plan: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("plan.json")).unwrap()).unwrap();
+    assert!(html.contains(&format!("\"plan_id\":{}", plan["plan_id"])), "the page carries the plan");
+    let waypoints = plan["waypoints"].as_array().unwrap();
+    let last = &waypoints[waypoints.len() - 1];
+    assert!(html.contains(&format!("\"x_m\":{}", last["x_m"])), "the page carries the plan's waypoints");
+    assert!(html.contains("\"check\":\"coverage\""), "the dream checks are on the page");
+    assert!(html.contains(&format!("\"end_state\":\"{}\"", report["execution"]["end_state"].as_str().unwrap())), "and the execution");
 }

@@ -91,6 +91,7 @@ fn plan_args(a: &DemoArgs) -> Result<PlanArgs, (u8, String)> {
         out: a.out.clone(),
         detector: DetectorArgs { runtime: a.runtime.clone(), boxes: None, square_input: false, whole_frame: false },
         extraction: ExtractionArgs { method: MethodArg::GroundFit, max_gap_frames: 8, goal_tolerance_m: 0.05, speed_m_s: None, no_video: false, no_mcap: false, json: a.json },
+        plan_id: None,
     })
 }
 

@@ -11,6 +11,7 @@
 //! | [`demo`] | `demo` (and `demo --execute`) |
 //! | [`eval`] | `eval`, `execute` |
 //! | [`link`] | `send`, `watch`, `stop`, `cancel`, `ping` |
+//! | [`serve`] | `serve` (the web app: plan, review, approve and watch from a browser) |
 //! | [`args`] | the options several share, and the parsers that check a flag's range |
 //! | [`output`] | progress, outcome and error printing |
 
@@ -22,6 +23,7 @@ mod extract;
 mod link;
 mod output;
 mod plan;
+mod serve;
 
 use std::process::ExitCode;
 
@@ -78,6 +80,9 @@ pub enum Command {
     Cancel(link::CancelArgs),
     /// Check the link: ping the robot and print the round trip (or its refusal).
     Ping(link::RobotArgs),
+    /// A local web app: plan from an example or an uploaded photo, review the result, approve
+    /// and send it to the robot, and watch it drive (loopback only unless --token is given).
+    Serve(serve::ServeArgs),
 }
 
 impl Command {
@@ -90,6 +95,7 @@ impl Command {
             Command::Demo(a) => return demo::run(a),
             Command::Eval(a) => return eval::run(a),
             Command::Execute(a) => return eval::execute(a),
+            Command::Serve(a) => return serve::run(a),
             Command::Send(a) => link::send(a),
             Command::Watch(a) => link::watch(a),
             Command::Stop(a) => link::stop(a),

@@ -8,6 +8,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use host_planner::cancel::CancelToken;
 use host_planner::dream::cache::DreamCache;
 use host_planner::pipeline::from_scene::{plan_from_scene, PlanRequest};
 use host_planner::pipeline::{exit_code, ExtractOutcome};
@@ -66,10 +67,24 @@ pub struct PlanArgs {
     /// Extraction.
     #[command(flatten)]
     pub extraction: ExtractionArgs,
+    /// The plan's id; `None` (the command line's case): from the creation time, in seconds.
+    /// `serve` gives each run its own, so that runs started in the same second differ.
+    #[arg(skip)]
+    pub plan_id: Option<u32>,
 }
 
-/// Runs the pipeline for `a`: the outcome, or the exit code and message of the failure.
+/// Runs the pipeline for `a` with progress on stderr and Ctrl-C as the cancel: the outcome, or
+/// the exit code and message of the failure.
 pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
+    let mut progress = Progress::new(a.extraction.json);
+    let cancel = signal_cancel_token();
+    plan_with(a, &cancel, &mut |stage, done, total| progress.stage(stage, done, total), &mut |text| note(text))
+}
+
+/// Runs the pipeline for `a`, reporting each stage's progress (`stage, done, total`) and notes
+/// to the callers' closures (the terminal's, or `serve`'s per-run state), stopping when `cancel`
+/// is set.
+pub fn plan_with(a: &PlanArgs, cancel: &CancelToken, progress: &mut dyn FnMut(&str, u64, u64), note: &mut dyn FnMut(&str)) -> Result<ExtractOutcome, (u8, String)> {
     let auto = a.camera.as_os_str() == "auto";
     let camera_file = if auto { a.out.join("camera.toml") } else { a.camera.clone() };
     let estimate = if auto {
@@ -93,8 +108,6 @@ pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
     let detector = a.detector.config().map_err(|e| (exit_code::BAD_INPUT, e.to_string()))?;
     let judge = a.backends.judge().map_err(|m| (exit_code::BAD_INPUT, m))?;
     let e = &a.extraction;
-    let mut progress = Progress::new(e.json);
-    let cancel = signal_cancel_token();
     let created_unix_ms = now_ms();
     let request = PlanRequest {
         scene_image: &a.image,
@@ -115,11 +128,17 @@ pub fn plan(a: &PlanArgs) -> Result<ExtractOutcome, (u8, String)> {
         thresholds: host_planner::verify::Thresholds::default(),
         detector,
         boxes: a.detector.boxes.clone(),
-        settings: e.settings(created_unix_ms),
+        settings: {
+            let mut settings = e.settings(created_unix_ms);
+            if let Some(id) = a.plan_id {
+                settings.plan_id = id;
+            }
+            settings
+        },
         out: &a.out,
-        cancel: &cancel,
-        progress: &mut |stage, done, total| progress.stage(stage, done, total),
-        note: &mut |text| note(text),
+        cancel,
+        progress,
+        note,
     };
     let outcome = plan_from_scene(request).map_err(|e| (e.exit_code(), e.to_string()))?;
     if let Some(est) = estimate {
@@ -141,7 +160,9 @@ fn record_estimate(report: &std::path::Path, camera_file: &std::path::Path, est:
     let Some(obj) = value.as_object_mut() else { return Err(bad("not a JSON object".into())) };
     obj.insert("camera_estimate".into(), entry);
     let out = serde_json::to_string_pretty(&value).map_err(|e| bad(e.to_string()))?;
-    host_planner::report::write_bytes(report, out.as_bytes()).map_err(|e| bad(e.to_string()))
+    host_planner::report::write_bytes(report, out.as_bytes()).map_err(|e| bad(e.to_string()))?;
+    let folder = report.parent().unwrap_or(std::path::Path::new("."));
+    host_planner::report::html::write_run(folder).map(drop).map_err(|e| (exit_code::OUTPUT_FAILED, e.to_string()))
 }
 
 /// Runs `dreamtonav plan`.

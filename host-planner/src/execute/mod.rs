@@ -205,6 +205,26 @@ impl ExecutionReport {
     }
 }
 
+/// A simulated robot that stays up for plans sent to it over the link ([`run::Hosted`]): the
+/// simulator of `robot_file`'s kind and `dtn-robot up` with a loopback gateway and a fresh key
+/// in `out` (see [`rig`]). Its address and key file are [`rig::Rig::listen`] and
+/// [`rig::Rig::key_file`]; the children stop when it is dropped.
+pub struct SimulatedRobot {
+    /// The rig: gateway address, key file, logs.
+    pub rig: rig::Rig,
+    /// The running children.
+    pub hosted: run::Hosted,
+}
+
+impl SimulatedRobot {
+    /// Starts it and waits until its gateway answers with the driver ready.
+    pub fn start(robot_file: &Path, robot: &RobotConfig, out: &Path, cfg: &ExecuteConfig, progress: &mut dyn FnMut(&str)) -> Result<Self, ExecuteError> {
+        let rig = rig::Rig::build(robot_file, robot, out, cfg.quadruped)?;
+        let hosted = run::Hosted::start(&rig, cfg, progress)?;
+        Ok(Self { rig, hosted })
+    }
+}
+
 /// Runs `plan` on a simulated robot (see the module doc); writes into `out`.
 pub fn execute_plan(plan: &Plan, robot_file: &Path, robot: &RobotConfig, out: &Path, cfg: &ExecuteConfig, progress: &mut dyn FnMut(&str)) -> Result<ExecutionReport, ExecuteError> {
     let rig = rig::Rig::build(robot_file, robot, out, cfg.quadruped)?;

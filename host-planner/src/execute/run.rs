@@ -252,6 +252,43 @@ fn watch(link: &mut RobotLink, plan: &Plan, children: &mut Children, logs: &Path
     }
 }
 
+/// A simulated robot kept running for a caller that sends it plans itself (`serve`'s tests, a
+/// person trying `serve --robot`): the simulator and `dtn-robot up` of a [`Rig`], up until this
+/// is dropped (both children stopped then, as after a [`run`]).
+pub struct Hosted {
+    children: Children,
+    logs: std::path::PathBuf,
+}
+
+impl Hosted {
+    /// Starts the rig's children and waits (up to `cfg.startup_timeout_s`) until the gateway
+    /// accepts an authenticated connection and reports a driver that sees the platform (ready, or
+    /// holding zero velocity as an idle driver does).
+    pub fn start(rig: &Rig, cfg: &ExecuteConfig, progress: &mut dyn FnMut(&str)) -> Result<Self, ExecuteError> {
+        let start_deadline = Instant::now() + Duration::from_secs_f64(cfg.startup_timeout_s);
+        let mut children = start(rig, cfg, start_deadline, progress)?;
+        let key = load_key(&rig.key_file)?;
+        loop {
+            children.check(&rig.dir)?;
+            if let Ok(mut link) = RobotLink::connect(&rig.listen, key.clone(), SenderId(9), Duration::from_secs(2))
+                && let Ok(s) = link.next_status(Duration::from_secs(2))
+                && matches!(s.driver, shared_types::state::DriverState::Ready | shared_types::state::DriverState::Stopped)
+            {
+                return Ok(Self { children, logs: rig.dir.clone() });
+            }
+            if Instant::now() > start_deadline {
+                return Err(ExecuteError::GatewayTimeout { addr: rig.listen.clone(), seconds: cfg.startup_timeout_s as u64, dir: rig.dir.clone() });
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    }
+
+    /// Whether both children are still running (an error naming the one that exited).
+    pub fn check(&mut self) -> Result<(), ExecuteError> {
+        self.children.check(&self.logs)
+    }
+}
+
 /// Runs `plan` on the rig (see the module doc).
 pub fn run(rig: &Rig, plan: &Plan, cfg: &ExecuteConfig, progress: &mut dyn FnMut(&str)) -> Result<Run, ExecuteError> {
     let start_deadline = Instant::now() + Duration::from_secs_f64(cfg.startup_timeout_s);

@@ -181,7 +181,13 @@ pub fn write_eval(out: &Path, report: &crate::eval::EvalReport) -> Result<PathBu
     let mut value = serde_json::to_value(report).map_err(|e| ReportError::Encode(e.to_string()))?;
     // Each trial's folder, relative to the eval folder when it is inside it (the page's links).
     if let Some(trials) = value.get_mut("trials").and_then(Value::as_array_mut) {
-        for t in trials {
+        for (t, trial) in trials.iter_mut().zip(&report.trials) {
+            // The paths grid.png draws (not in eval.json), thinned and rounded for the page.
+            let pts = |p: &[(f64, f64)]| -> Value { thin(p.iter().map(|&(x, y)| vec![x, y]).collect(), 400).into_iter().map(|r| json!([round(r[0], 3), round(r[1], 3)])).collect() };
+            if let Some(map) = t.as_object_mut() {
+                map.insert("plan_path".into(), pts(&trial.plan_path));
+                map.insert("true_path".into(), pts(&trial.true_path));
+            }
             let folder = t.get("folder").and_then(Value::as_str).map(PathBuf::from);
             let link = folder.filter(|f| f.join(REPORT_HTML).is_file()).map(|f| f.strip_prefix(out).map(Path::to_path_buf).unwrap_or(f).join(REPORT_HTML));
             if let Some(map) = t.as_object_mut() {

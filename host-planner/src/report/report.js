@@ -43,7 +43,7 @@
   // World: x to the right, y up (plan frame, m). Returns {svg, mark(x, y)}.
   function topDown(layers, opts) {
     opts = opts || {};
-    const W = 800, H = opts.height || 460;
+    const W = opts.width || 800, H = opts.height || 460;
     const s = svg("svg", { class: "plot", viewBox: `0 0 ${W} ${H}`, preserveAspectRatio: "xMidYMid meet" });
     if (opts.height) s.style.height = opts.height + "px";
     let xs = [], ys = [];
@@ -73,7 +73,7 @@
         gGrid.append(svg("line", { x1: 0, y1: py, x2: W, y2: py, stroke: "#eceef2" }));
         const t = svg("text", { x: 2, y: py - 2 }); t.textContent = y.toFixed(step < 0.1 ? 2 : 1); gGrid.append(t);
       }
-      const ax = svg("text", { x: W - 190, y: 14 }); ax.textContent = "x (m) →, y (m) ↑, plan frame"; gGrid.append(ax);
+      if (W >= 600) { const ax = svg("text", { x: W - 190, y: 14 }); ax.textContent = "x (m) →, y (m) ↑, plan frame"; gGrid.append(ax); }
       for (const l of layers) {
         const pts = l.pts.filter(p => p[0] != null && p[1] != null);
         if (l.line && pts.length > 1) {
@@ -279,7 +279,7 @@
         { name: "plan", color: "#ff8c00", pts: (tr.plan_path || []).map(p => [p[0], p[1]]), line: true, width: 3 },
         { name: "true path", color: "#d81b60", pts: (tr.true_path || []).map(p => [p[0], p[1]]), line: true, width: 2 },
       ];
-      const plot = topDown(layers, { height: 170 });
+      const plot = topDown(layers, { width: 300, height: 200 });
       const head = el("div", {}, badge(tr.success, "success", tr.failed_stage ? "failed: " + tr.failed_stage : "failed"), " ", el("b", { text: `${tr.scenario} #${tr.trial}` }));
       const info = el("div", { class: "muted", text: tr.message || `${tr.end_state || ""} final error ${fmt(tr.final_error_m)} m, gap error ${fmt(tr.gap_error_m)} m` });
       const cell = el("div", { class: "cell" }, head, plot.svg, info);
