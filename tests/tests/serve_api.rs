@@ -176,7 +176,7 @@ fn two_plans_at_once_then_one_sent_to_a_simulated_robot_and_one_refused() {
         assert!(v["stages"].as_array().unwrap().iter().any(|s| s["stage"].as_str().unwrap().starts_with("detect")), "per-stage progress: {v}");
         let folder = runs.join(format!("run-{id:04}"));
         let plan: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(folder.join("plan.json")).unwrap()).unwrap();
-        let robot = hw_config::RobotConfig::load(&serve::examples().join(example).join("robot.toml")).unwrap();
+        let robot = hw_config::RobotConfig::load(serve::examples().join(example).join("robot.toml")).unwrap();
         assert_eq!(plan["robot"], robot.name.as_str(), "run {id}'s plan is its own example's, not the other's");
         assert_eq!(plan["plan_id"], v["plan_id"]);
         let (status, page) = get(&format!("{b}/runs/{id}/report.html"), &[]);

@@ -100,6 +100,22 @@ async fn shot(c: &Client, dirs: &[PathBuf], name: &str) {
     println!("screenshot {name}: {} bytes in {}", png.len(), dirs[0].display());
 }
 
+/// The median first contentful paint of `page` (a file) over 3 loads, ms.
+async fn first_paint_ms(c: &Client, page: &Path) -> f64 {
+    let mut samples = Vec::new();
+    for _ in 0..3 {
+        c.goto(&format!("file://{}", page.display())).await.unwrap();
+        c.wait().for_element(Locator::Css(r#"body[data-ready="1"]"#)).await.unwrap();
+        let paint = c
+            .execute("const p = performance.getEntriesByName('first-contentful-paint')[0]; return p ? p.startTime : null;", vec![])
+            .await
+            .unwrap();
+        samples.push(paint.as_f64().unwrap_or_else(|| panic!("no first-contentful-paint entry for {}", page.display())));
+    }
+    samples.sort_by(f64::total_cmp);
+    samples[1]
+}
+
 /// Plans `example`'s first command from the page; the run's state once it has finished.
 async fn plan_example(c: &Client, example: &str) -> String {
     choose(c, "source", &format!("example:{example}")).await;
@@ -210,16 +226,17 @@ async fn plan_review_approve_and_watch_in_headless_chromium() {
     assert!(msg.contains("refused") && msg.contains("WrongRobot"), "{msg}");
     shot(&c, &shots, "refused.png").await;
 
-    // The first run's report.html opened from its folder, as a person opens a demo's.
+    // The first run's report.html opened from its folder, as a person opens a demo's; beside it,
+    // a minimal page in the same browser as the peer (first contentful paint, median of 3 loads).
     let report = runs.join("run-0001/report.html");
     let size = std::fs::metadata(&report).unwrap().len();
-    c.goto(&format!("file://{}", report.display())).await.unwrap();
-    c.wait().for_element(Locator::Css(r#"body[data-ready="1"]"#)).await.unwrap();
-    let paint = c
-        .execute("const p = performance.getEntriesByName('first-contentful-paint')[0]; return p ? p.startTime : null;", vec![])
-        .await
-        .unwrap();
-    println!("report.html: {size} bytes; first contentful paint {paint} ms (headless chromium, this machine)");
+    let peer = dir.join("peer.html");
+    std::fs::write(&peer, "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>peer</title></head><body><h1>peer</h1><p>A minimal page.</p><script>document.body.dataset.ready = '1';</script></body></html>").unwrap();
+    let (page_ms, peer_ms) = (first_paint_ms(&c, &report).await, first_paint_ms(&c, &peer).await);
+    println!(
+        "report.html: {size} bytes; first contentful paint median {page_ms:.0} ms against {peer_ms:.0} ms for a minimal page ({:.1}x; headless chromium, this machine)",
+        page_ms / peer_ms.max(1.0)
+    );
     assert!(size < 400_000, "report.html is {size} bytes");
 
     c.close().await.unwrap();
