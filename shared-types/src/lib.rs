@@ -8,7 +8,9 @@
 //!   (`Plan`, `Cancel`, `Stop`, `Ping`; `Ack`, `Status`, `Pong`);
 //! * [`ipc`] — the robot's fixed-size `#[repr(C)]` IPC payloads for iceoryx2 (the derive of
 //!   iceoryx2's `ZeroCopySend` is behind the `ipc` feature, so the host side stays light);
-//! * [`geometry`], [`names`], [`faults`] and [`state`] — small value types both sides share.
+//! * [`geometry`], [`names`], [`faults`] and [`state`] — small value types both sides share;
+//! * `ros2` (feature `ros2`, needs `std`) — the ROS 2 messages both sides record in MCAP files,
+//!   with their `ros2msg` schemas and CDR encoding.
 //!
 //! Units are SI in the typed API (`x_m`, `yaw_rad`); the wire uses scaled integers
 //! (millimetres, milliradians, mm/s) and every codec says so.
@@ -39,5 +41,7 @@ pub mod ipc;
 pub mod names;
 pub mod planner_to_robot;
 pub mod robot_to_planner;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 pub mod state;
 pub mod wire;

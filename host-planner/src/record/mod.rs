@@ -24,7 +24,8 @@
 //! centre on the ground. Chunked and indexed (the `mcap` crate's defaults, uncompressed: the
 //! images are JPEG already), with a summary written at the end.
 
-pub mod ros2;
+/// The ROS 2 messages, shared with the robot's recorder (`shared_types::ros2`).
+pub use shared_types::ros2;
 
 use std::collections::BTreeMap;
 use std::io::BufWriter;
