@@ -128,6 +128,32 @@ pub enum Command {
         /// the gateway). Without it such a key file is refused.
         #[arg(long)]
         allow_insecure_key: bool,
+        /// Also run the recorder as a process (`dtn-robot record --dir DIR`): MCAP files in DIR
+        /// named by their start time (UTC), rotated by size.
+        #[arg(long, value_name = "DIR")]
+        record: Option<PathBuf>,
+        /// With --record: start a new file once one holds about this many MB.
+        #[arg(long, value_name = "MB", default_value_t = 256.0, requires = "record", value_parser = positive_f64)]
+        record_max_mb: f64,
+    },
+    /// Record the IPC services (plan, commands, odometry, external pose, driver and follower
+    /// status) to MCAP as ROS 2 messages, until SIGINT / SIGTERM or --duration.
+    Record {
+        /// The robot file.
+        #[arg(long, short)]
+        config: PathBuf,
+        /// The file to write.
+        #[arg(long, value_name = "FILE.mcap", required_unless_present = "dir", conflicts_with = "dir")]
+        out: Option<PathBuf>,
+        /// Write files into this folder instead, named by their start time (UTC).
+        #[arg(long, value_name = "DIR")]
+        dir: Option<PathBuf>,
+        /// With --dir: start a new file once one holds about this many MB.
+        #[arg(long, value_name = "MB", requires = "dir", value_parser = positive_f64)]
+        max_mb: Option<f64>,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "S", value_parser = positive_f64)]
+        duration: Option<f64>,
     },
     /// The gateway process: TCP for planners ↔ IPC.
     Gateway {
@@ -180,6 +206,15 @@ pub enum Command {
     /// Run a platform simulator that speaks the hardware protocol.
     #[command(subcommand)]
     Sim(crate::sim::SimCommand),
+}
+
+/// A finite number > 0 (`--duration`, `--max-mb`).
+fn positive_f64(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(v) => Err(format!("must be a number > 0, got {v}")),
+        Err(e) => Err(format!("must be a number > 0, got {s:?} ({e})")),
+    }
 }
 
 /// Exit code for a configuration error (sysexits EX_CONFIG): the supervisor does not restart
@@ -338,6 +373,22 @@ mod tests {
         assert_eq!((child.realtime, child.rt_priority, child.spin_us), (RealtimeMode::Require, 60, 0));
         assert!(Cli::try_parse_from(["dtn-robot", "follower", "-c", "r", "--rt-priority", "99"]).is_err());
         assert!(Cli::try_parse_from(["dtn-robot", "follower", "-c", "r", "--spin-us", "5000"]).is_err());
+    }
+
+    #[test]
+    fn record_takes_one_target_and_positive_numbers() {
+        let ok = Cli::try_parse_from(["dtn-robot", "record", "-c", "r.toml", "--out", "a.mcap", "--duration", "2.5"]).unwrap();
+        assert!(matches!(ok.command, Command::Record { out: Some(_), dir: None, duration: Some(d), .. } if d == 2.5));
+        assert!(Cli::try_parse_from(["dtn-robot", "record", "-c", "r.toml", "--dir", "d", "--max-mb", "8"]).is_ok());
+        // Neither, both, rotation of a single file, a bad number: refused with a message.
+        assert!(Cli::try_parse_from(["dtn-robot", "record", "-c", "r.toml"]).is_err());
+        assert!(Cli::try_parse_from(["dtn-robot", "record", "-c", "r.toml", "--out", "a", "--dir", "d"]).is_err());
+        assert!(Cli::try_parse_from(["dtn-robot", "record", "-c", "r.toml", "--out", "a", "--max-mb", "8"]).is_err());
+        let e = Cli::try_parse_from(["dtn-robot", "record", "-c", "r.toml", "--out", "a", "--duration", "-1"]).unwrap_err().to_string();
+        assert!(e.contains("must be a number > 0"), "{e}");
+        assert!(Cli::try_parse_from(["dtn-robot", "up", "-c", "r.toml", "--record-max-mb", "8"]).is_err());
+        let up = Cli::try_parse_from(["dtn-robot", "up", "-c", "r.toml", "--record", "rec"]).unwrap();
+        assert!(matches!(up.command, Command::Up { record: Some(_), record_max_mb, .. } if record_max_mb == 256.0));
     }
 
     #[test]

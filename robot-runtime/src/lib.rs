@@ -12,6 +12,7 @@
 //!   odometry;
 //! * [`supervisor`] — starts the three processes, restarts a crashed one, stops the platform
 //!   first on shutdown;
+//! * [`recorder`] — `dtn-robot record`: the IPC services to MCAP as ROS 2 messages;
 //! * [`codec`] — pure hardware protocol codecs (bytes in, typed values out);
 //! * [`sim`] — simulated controllers that speak the same protocols;
 //! * [`ipc`] — the iceoryx2 services (`dtn/…`) and their adapters;
@@ -27,5 +28,6 @@ pub mod follower;
 pub mod gateway;
 pub mod ipc;
 pub mod realtime;
+pub mod recorder;
 pub mod sim;
 pub mod supervisor;

@@ -13,7 +13,7 @@ use hw_config::RobotConfig;
 use robot_runtime::cli::{Cli, Command, Failure};
 use robot_runtime::clock::MonotonicClock;
 use robot_runtime::ipc::{IoxDriverIpc, IpcContext, IpcSettings, Topic};
-use robot_runtime::{follower, gateway, supervisor};
+use robot_runtime::{follower, gateway, recorder, supervisor};
 use shared_types::ipc::{DriverStatus, FollowerStatus, Odometry};
 
 fn init_logging() {
@@ -140,10 +140,20 @@ fn status(settings: &IpcSettings, watch: bool) -> anyhow::Result<()> {
     }
 }
 
+fn record(config: &Path, settings: &IpcSettings, target: recorder::Target, duration: Option<f64>) -> anyhow::Result<()> {
+    let cfg = load(config)?;
+    let stop = shutdown_flag()?;
+    let opts = recorder::RecordOptions { target, duration: duration.map(Duration::from_secs_f64) };
+    let summary = recorder::run(&cfg, settings, &opts, &stop)?;
+    robot_runtime::cli::write_stdout(&summary.render());
+    Ok(())
+}
+
 fn up(
     config: &Path,
     start_check: robot_runtime::cli::StartCheckArg,
     allow_insecure_key: bool,
+    record: Option<supervisor::RecordArgs>,
     settings: &IpcSettings,
     global_args: Vec<std::ffi::OsString>,
 ) -> anyhow::Result<i32> {
@@ -160,6 +170,7 @@ fn up(
         gateway_args,
         global_args,
         backoff: supervisor::Backoff::default(),
+        record,
     };
     let summary = supervisor::run(&opts, &stop)?;
     robot_runtime::cli::write_stderr(&summary.render());
@@ -174,21 +185,31 @@ fn main() -> ExitCode {
         Command::Up { config, .. } => ("supervisor", Some(config)),
         Command::Gateway { config, .. } => ("gateway", Some(config)),
         Command::Follower { config } => ("follower", Some(config)),
+        Command::Record { config, .. } => ("recorder", Some(config)),
         Command::Driver { config } => ("driver", Some(config)),
         Command::CheckConfig { config, .. } => ("check-config", Some(config)),
         Command::Keygen { out, .. } => ("keygen", Some(out)),
         Command::Status { .. } => ("status", None),
         Command::Sim(_) => ("sim", None),
     };
-    if matches!(cli.command, Command::Gateway { .. } | Command::Follower { .. } | Command::Driver { .. })
+    if matches!(cli.command, Command::Gateway { .. } | Command::Follower { .. } | Command::Driver { .. } | Command::Record { .. })
         && !supervisor::follow_supervisor()
     {
         robot_runtime::cli::write_stderr(&format!("dtn-robot: {process}: the supervisor is gone, not starting\n"));
         return ExitCode::FAILURE;
     }
     let result: anyhow::Result<i32> = (|| match &cli.command {
-        Command::Up { config, start_check, allow_insecure_key } => {
-            up(config, *start_check, *allow_insecure_key, &settings, cli.realtime_args())
+        Command::Up { config, start_check, allow_insecure_key, record, record_max_mb } => {
+            let record = record.clone().map(|dir| supervisor::RecordArgs { dir, max_mb: *record_max_mb });
+            up(config, *start_check, *allow_insecure_key, record, &settings, cli.realtime_args())
+        }
+        Command::Record { config, out, dir, max_mb, duration } => {
+            let target = match (out, dir) {
+                (Some(f), _) => recorder::Target::File(f.clone()),
+                (None, Some(d)) => recorder::Target::Dir { dir: d.clone(), max_bytes: max_mb.map(|mb| (mb * 1e6) as u64) },
+                (None, None) => anyhow::bail!("record: give --out FILE.mcap or --dir DIR"),
+            };
+            record(config, &settings, target, *duration).map(|()| 0)
         }
         Command::Gateway { config, start_check, allow_insecure_key } => {
             let cfg = load(config)?;

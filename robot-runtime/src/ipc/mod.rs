@@ -35,11 +35,10 @@
 mod driver;
 mod topic;
 
-
 use iceoryx2::prelude::*;
 
 pub use driver::IoxDriverIpc;
-pub use topic::{Publisher, Stamped, Subscriber, TopicCounters};
+pub use topic::{Publisher, Stamped, Subscriber, Tap, TopicCounters};
 
 /// The iceoryx2 service flavour used everywhere (inter-process, shared memory).
 pub type Ipc = iceoryx2::service::ipc::Service;
@@ -343,6 +342,11 @@ impl IpcContext {
     /// A subscriber on `topic`.
     pub fn subscriber<T: Stamped>(&self, topic: Topic) -> Result<Subscriber<T>, IpcError> {
         Subscriber::open(self, topic)
+    }
+
+    /// A listener-less, in-place reader of `topic` ([`Tap`]).
+    pub fn tap<T: Stamped>(&self, topic: Topic) -> Result<Tap<T>, IpcError> {
+        Tap::open(self, topic)
     }
 }
 

@@ -262,3 +262,68 @@ impl<T: Stamped> Subscriber<T> {
         &self.name
     }
 }
+
+/// A listener-less subscriber that reads samples in place: each one is borrowed from shared
+/// memory, handed to a closure as `&T` and released, never copied (a `PlanBuffer` is 49 KB).
+/// It opens no event listener, so publishers' `notify` wakes no one more than before; its owner
+/// polls ([`Tap::drain_borrowed`]) on its own period. The recorder reads through it.
+pub struct Tap<T: Stamped> {
+    name: String,
+    subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
+    _pubsub: PubSubFactory<Ipc, T, ()>,
+    last_seq: Option<u64>,
+    counters: TopicCounters,
+}
+
+impl<T: Stamped> Debug for Tap<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tap").field("name", &self.name).field("counters", &self.counters).finish()
+    }
+}
+
+impl<T: Stamped> Tap<T> {
+    pub(super) fn open(ctx: &IpcContext, topic: Topic) -> Result<Self, IpcError> {
+        let (name, pubsub) = pubsub::<T>(ctx, topic)?;
+        let subscriber = pubsub
+            .subscriber_builder()
+            .buffer_size(topic.qos().buffer)
+            .create()
+            .map_err(|e| IpcError::Port { port: "subscriber", service: name.clone(), detail: format!("{e:?}") })?;
+        Ok(Self { name, subscriber, _pubsub: pubsub, last_seq: None, counters: TopicCounters::default() })
+    }
+
+    /// Hands every queued sample, oldest first, to `f` in place (borrowed from shared memory,
+    /// released when `f` returns); the number handed.
+    pub fn drain_borrowed(&mut self, mut f: impl FnMut(&T)) -> Result<usize, IpcError> {
+        let mut n = 0;
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => {
+                    let seq = sample.payload().seq();
+                    f(sample.payload());
+                    drop(sample);
+                    self.counters.received += 1;
+                    if let Some(last) = self.last_seq
+                        && seq > last + 1
+                    {
+                        self.counters.lost += seq - last - 1;
+                    }
+                    self.last_seq = Some(seq);
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => return Err(IpcError::Receive { service: self.name.clone(), detail: format!("{e:?}") }),
+            }
+        }
+    }
+
+    /// The counters (`superseded` stays 0: a tap reads every sample).
+    pub fn counters(&self) -> TopicCounters {
+        self.counters
+    }
+
+    /// The service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}

@@ -1,5 +1,6 @@
 //! The supervisor (`dtn-robot up`): starts driver, follower and gateway as separate processes
-//! (re-executions of this binary), restarts one that dies, and shuts down in a safe order.
+//! (re-executions of this binary) — and, with `--record DIR`, the recorder before them —
+//! restarts one that dies, and shuts down in a safe order.
 //!
 //! * In: the robot file, the IPC settings, SIGINT / SIGTERM (as a flag), systemd's
 //!   `NOTIFY_SOCKET` / `WATCHDOG_USEC`.
@@ -15,8 +16,8 @@
 //! Shutdown: (1) a `Stop` on `dtn/control` so the follower commands zero velocity and the driver
 //! brings the platform to rest (waiting until the driver reports it stopped, at most the
 //! deceleration time plus a second); (2) SIGTERM to gateway and follower; (3) SIGTERM to the
-//! driver, which stops / stands the platform and exits; SIGKILL for any child that outlives its
-//! grace period.
+//! driver, which stops / stands the platform and exits; (4) SIGTERM to the recorder, which has
+//! seen the stop and finishes its file; SIGKILL for any child that outlives its grace period.
 
 mod notify;
 
@@ -62,6 +63,8 @@ pub enum Role {
     Follower,
     /// The network gateway.
     Gateway,
+    /// The recorder (`up --record`).
+    Recorder,
 }
 
 impl Role {
@@ -74,6 +77,7 @@ impl Role {
             Role::Driver => "driver",
             Role::Follower => "follower",
             Role::Gateway => "gateway",
+            Role::Recorder => "record",
         }
     }
 }
@@ -122,6 +126,17 @@ pub struct SupervisorOptions {
     pub global_args: Vec<OsString>,
     /// Restart policy.
     pub backoff: Backoff,
+    /// Run the recorder too.
+    pub record: Option<RecordArgs>,
+}
+
+/// The recorder's settings under `up --record`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordArgs {
+    /// The folder of the files.
+    pub dir: PathBuf,
+    /// Rotate at about this many MB.
+    pub max_mb: f64,
 }
 
 /// Per-process record.
@@ -198,6 +213,14 @@ pub enum SupervisorError {
     /// IPC failed.
     #[error(transparent)]
     Ipc(#[from] crate::ipc::IpcError),
+    /// `--record DIR` cannot be created.
+    #[error("--record {dir}: cannot create the recording folder: {source}", dir = dir.display())]
+    RecordDir {
+        /// The folder.
+        dir: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
 }
 
 fn describe(status: ExitStatus) -> String {
@@ -221,6 +244,11 @@ fn spawn(opts: &SupervisorOptions, role: Role) -> Result<Child, SupervisorError>
         .arg(&opts.config);
     if role == Role::Gateway {
         cmd.args(&opts.gateway_args);
+    }
+    if role == Role::Recorder
+        && let Some(r) = &opts.record
+    {
+        cmd.arg("--dir").arg(&r.dir).arg("--max-mb").arg(r.max_mb.to_string());
     }
     // Own process group: a terminal's SIGINT reaches the supervisor only, which orders the
     // shutdown. Children must not inherit systemd's notify socket (only we talk to it).
@@ -264,8 +292,13 @@ pub fn run(opts: &SupervisorOptions, stop: &AtomicBool) -> Result<Summary, Super
     let sd = SdNotify::from_env();
     let watchdog = watchdog_interval();
 
+    if let Some(r) = &opts.record {
+        std::fs::create_dir_all(&r.dir).map_err(|source| SupervisorError::RecordDir { dir: r.dir.clone(), source })?;
+    }
     let mut slots: Vec<Slot> = Vec::new();
-    for role in Role::START_ORDER {
+    // The recorder first, so that it sees everything from the driver's first sample on.
+    let roles = opts.record.as_ref().map(|_| Role::Recorder).into_iter().chain(Role::START_ORDER);
+    for role in roles {
         let child = spawn(opts, role)?;
         tracing::info!(role = role.as_str(), pid = child.id(), "supervisor: started");
         slots.push(Slot {
@@ -277,7 +310,7 @@ pub fn run(opts: &SupervisorOptions, stop: &AtomicBool) -> Result<Summary, Super
             record: ProcessRecord { role, starts: 1, restarts: 0, last_exit: None },
         });
     }
-    sd.notify("READY=1\nSTATUS=gateway, follower and driver started");
+    sd.notify(if opts.record.is_some() { "READY=1\nSTATUS=gateway, follower, driver and recorder started" } else { "READY=1\nSTATUS=gateway, follower and driver started" });
     let mut last_watchdog = Instant::now();
     let mut config_failure = None;
 
@@ -380,8 +413,8 @@ pub fn run(opts: &SupervisorOptions, stop: &AtomicBool) -> Result<Summary, Super
             "supervisor: the platform was not confirmed at rest before the driver is stopped"
         );
     }
-    // (2) Gateway and follower, then (3) the driver.
-    for roles in [[Role::Gateway, Role::Follower].as_slice(), [Role::Driver].as_slice()] {
+    // (2) Gateway and follower, then (3) the driver, then (4) the recorder.
+    for roles in [[Role::Gateway, Role::Follower].as_slice(), [Role::Driver].as_slice(), [Role::Recorder].as_slice()] {
         for slot in slots.iter_mut().filter(|s| roles.contains(&s.role)) {
             if let Some(mut child) = slot.child.take() {
                 let grace = if slot.role == Role::Driver { Duration::from_secs(5) } else { Duration::from_secs(3) };
