@@ -155,6 +155,27 @@ pub enum Command {
         #[arg(long, value_name = "S", value_parser = positive_f64)]
         duration: Option<f64>,
     },
+    /// Publish the IPC services as ROS 2 topics over DDS (RustDDS; no ROS installation):
+    /// /dreamtonav/plan, /odom, /cmd_vel, /dreamtonav/driver_status, /dreamtonav/follower_status,
+    /// and /tf with --tf.
+    #[cfg(feature = "ros2-bridge")]
+    Ros2Bridge {
+        /// The robot file.
+        #[arg(long, short)]
+        config: PathBuf,
+        /// DDS domain [env ROS_DOMAIN_ID; default 0].
+        #[arg(long, value_parser = clap::value_parser!(u16).range(0..=232))]
+        domain_id: Option<u16>,
+        /// Use only this network interface (e.g. lo, eth0); default: RustDDS's choice.
+        #[arg(long)]
+        interface: Option<String>,
+        /// Also publish odom -> base_link on /tf.
+        #[arg(long)]
+        tf: bool,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "S", value_parser = positive_f64)]
+        duration: Option<f64>,
+    },
     /// The gateway process: TCP for planners ↔ IPC.
     Gateway {
         /// The robot file.

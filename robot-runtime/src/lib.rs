@@ -13,6 +13,7 @@
 //! * [`supervisor`] — starts the three processes, restarts a crashed one, stops the platform
 //!   first on shutdown;
 //! * [`recorder`] — `dtn-robot record`: the IPC services to MCAP as ROS 2 messages;
+//! * `ros2_bridge` (feature `ros2-bridge`) — `dtn-robot ros2-bridge`: the same as ROS 2 topics over DDS;
 //! * [`codec`] — pure hardware protocol codecs (bytes in, typed values out);
 //! * [`sim`] — simulated controllers that speak the same protocols;
 //! * [`ipc`] — the iceoryx2 services (`dtn/…`) and their adapters;
@@ -29,5 +30,7 @@ pub mod gateway;
 pub mod ipc;
 pub mod realtime;
 pub mod recorder;
+#[cfg(feature = "ros2-bridge")]
+pub mod ros2_bridge;
 pub mod sim;
 pub mod supervisor;

@@ -186,6 +186,8 @@ fn main() -> ExitCode {
         Command::Gateway { config, .. } => ("gateway", Some(config)),
         Command::Follower { config } => ("follower", Some(config)),
         Command::Record { config, .. } => ("recorder", Some(config)),
+        #[cfg(feature = "ros2-bridge")]
+        Command::Ros2Bridge { config, .. } => ("ros2-bridge", Some(config)),
         Command::Driver { config } => ("driver", Some(config)),
         Command::CheckConfig { config, .. } => ("check-config", Some(config)),
         Command::Keygen { out, .. } => ("keygen", Some(out)),
@@ -210,6 +212,23 @@ fn main() -> ExitCode {
                 (None, None) => anyhow::bail!("record: give --out FILE.mcap or --dir DIR"),
             };
             record(config, &settings, target, *duration).map(|()| 0)
+        }
+        #[cfg(feature = "ros2-bridge")]
+        Command::Ros2Bridge { config, domain_id, interface, tf, duration } => {
+            let cfg = load(config)?;
+            let stop = shutdown_flag()?;
+            let domain_id = match domain_id {
+                Some(d) => *d,
+                None => match std::env::var("ROS_DOMAIN_ID") {
+                    Ok(v) => v.trim().parse::<u16>().ok().filter(|d| *d <= 232).with_context(|| format!("ROS_DOMAIN_ID must be 0..=232, got {v:?}"))?,
+                    Err(_) => 0,
+                },
+            };
+            let opts = robot_runtime::ros2_bridge::BridgeOptions { domain_id, interface: interface.clone(), tf: *tf, duration: duration.map(Duration::from_secs_f64) };
+            let counts = robot_runtime::ros2_bridge::run(&cfg, &settings, &opts, &stop)?;
+            let per: Vec<String> = counts.iter().map(|(t, n)| format!("{t} {n}")).collect();
+            robot_runtime::cli::write_stdout(&format!("ros2-bridge published: {}\n", per.join(", ")));
+            Ok(0)
         }
         Command::Gateway { config, start_check, allow_insecure_key } => {
             let cfg = load(config)?;
