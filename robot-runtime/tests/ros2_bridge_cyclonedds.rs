@@ -1,5 +1,5 @@
 //! `dtn-robot ros2-bridge` against an independent DDS implementation: Eclipse Cyclone DDS
-//! (PyPI `cyclonedds`, `scripts/ros2_cyclone_listen.py`) subscribes to the rmw topic and type
+//! (PyPI `cyclonedds`, `tests/support/ros2_cyclone_listen.py`) subscribes to the rmw topic and type
 //! names (`rt/odom`, `nav_msgs::msg::dds_::Odometry_`, …) with the ROS 2 message layouts
 //! declared in Python and rclcpp's default QoS, on loopback, while the bridge (RustDDS) relays
 //! what this test publishes on IPC. A mismatch in names, layout or QoS shows as no samples or
@@ -70,7 +70,7 @@ fn cyclone_dds_reads_the_bridge_s_ros2_topics() {
     plan_pub.publish(plan, monotonic_now_ns()).unwrap();
     std::thread::sleep(Duration::from_millis(300));
 
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/ros2_cyclone_listen.py");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/support/ros2_cyclone_listen.py");
     let mut child = Command::new("python3")
         .arg(&script)
         .args([domain.to_string(), "8".into()])

@@ -14,6 +14,7 @@ use host_planner::link::plan_file::PlanFile;
 use host_planner::link::{LinkError, RobotLink, load_key};
 use host_planner::pipeline::exit_code;
 use shared_types::names::PlanId;
+use shared_types::planner_to_robot::Plan;
 use shared_types::robot_to_planner::{Ack, AckResult, Status};
 use shared_types::state::FollowState;
 use shared_types::wire::SenderId;
@@ -38,14 +39,34 @@ pub struct RobotArgs {
 /// `send`.
 #[derive(Debug, clap::Args)]
 pub struct SendArgs {
-    /// The robot.
-    #[command(flatten)]
-    pub robot: RobotArgs,
+    /// The robot gateway's address (host:port).
+    #[arg(long, short, required_unless_present = "ros2")]
+    pub robot: Option<String>,
+    /// The pre-shared key file (hex), the same as the robot's network.key_file.
+    #[arg(long, short, required_unless_present = "ros2")]
+    pub key: Option<PathBuf>,
+    /// This planner's sender id.
+    #[arg(long, default_value_t = 1)]
+    pub sender: u32,
+    /// Seconds to wait for the connection and each answer (0.1 to 3600); with --ros2, for a
+    /// subscriber to match and acknowledge the plan.
+    #[arg(long, default_value_t = 5.0, value_parser = super::args::timeout_s)]
+    pub timeout_s: f64,
     /// The plan file (JSON, see `host_planner::link::plan_file`).
     pub plan: PathBuf,
     /// After an accepted plan, watch it until it ends.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "ros2")]
     pub watch: bool,
+    /// Publish the plan on this ROS 2 topic as a nav_msgs/msg/Path (frame map; reliable,
+    /// transient local) over DDS, for a Nav2 stack, instead of sending it to a DreamToNav robot.
+    #[arg(long, value_name = "TOPIC", conflicts_with_all = ["robot", "key"])]
+    pub ros2: Option<String>,
+    /// With --ros2: the DDS domain [env ROS_DOMAIN_ID; default 0].
+    #[arg(long, requires = "ros2", value_parser = clap::value_parser!(u16).range(0..=232))]
+    pub domain_id: Option<u16>,
+    /// With --ros2: use only this network interface (e.g. lo, eth0).
+    #[arg(long, requires = "ros2")]
+    pub interface: Option<String>,
 }
 
 /// `watch`.
@@ -174,7 +195,7 @@ impl Failure {
     }
 }
 
-/// `dreamtonav send`.
+/// `dreamtonav send`: over the DreamToNav link, or with `--ros2` on a ROS 2 graph.
 pub fn send(a: &SendArgs) -> Result<ExitCode, Failure> {
     let file = a.plan.display().to_string();
     let plan = PlanFile::load(&a.plan)
@@ -188,13 +209,46 @@ pub fn send(a: &SendArgs) -> Result<ExitCode, Failure> {
         plan.path_length_m(),
         f64::from(plan.max_speed_mm_s) / 1000.0
     );
-    let (mut link, t) = connect(&a.robot)?;
+    if let Some(topic) = &a.ros2 {
+        return send_ros2(&plan, topic, a);
+    }
+    let (Some(robot), Some(key)) = (a.robot.clone(), a.key.clone()) else {
+        return Err(Failure { code: exit_code::BAD_INPUT, message: "send needs --robot and --key (or --ros2 TOPIC)".into() });
+    };
+    let (mut link, t) = connect(&RobotArgs { robot, key, sender: a.sender, timeout_s: a.timeout_s })?;
     let ack = link.send_plan(&plan, t)?;
     let code = print_ack("plan", &ack);
     if a.watch && ack.result == AckResult::Accepted {
         return watch_loop(&mut link, t, None, Some(plan.plan_id));
     }
     Ok(code)
+}
+
+/// `send --ros2 TOPIC`: publishes and waits for a subscriber's acknowledgement; exit code
+/// [`exit_code::LINK_FAILED`] when none acknowledged within `--timeout-s`.
+fn send_ros2(plan: &Plan, topic: &str, a: &SendArgs) -> Result<ExitCode, Failure> {
+    use host_planner::link::ros2::{Ros2Error, Ros2Target, publish};
+    let bad = |message: String| Failure { code: exit_code::BAD_INPUT, message };
+    let domain_id = match a.domain_id {
+        Some(d) => d,
+        None => match std::env::var("ROS_DOMAIN_ID") {
+            Ok(v) => v.trim().parse::<u16>().ok().filter(|d| *d <= 232).ok_or_else(|| bad(format!("ROS_DOMAIN_ID must be 0..=232, got {v:?}")))?,
+            Err(_) => 0,
+        },
+    };
+    let target = Ros2Target { topic: topic.to_string(), domain_id, interface: a.interface.clone(), wait: Duration::from_secs_f64(a.timeout_s) };
+    let p = publish(plan, &target).map_err(|e| {
+        let code = if matches!(e, Ros2Error::Dds { .. }) { exit_code::LINK_FAILED } else { exit_code::BAD_INPUT };
+        Failure { code, message: e.to_string() }
+    })?;
+    let what = format!("ros2: {} as nav_msgs/msg/Path (DDS {} in domain {domain_id}, frame map)", plan.plan_id, p.dds_topic);
+    if p.acknowledged {
+        println!("{what}: acknowledged by {} subscriber(s) in {:.2} s", p.matched, p.elapsed.as_secs_f64());
+        Ok(ExitCode::SUCCESS)
+    } else {
+        println!("{what}: NOT DELIVERED: {} subscriber(s) matched, none acknowledged within {:.1} s", p.matched, a.timeout_s);
+        Ok(ExitCode::from(exit_code::LINK_FAILED))
+    }
 }
 
 /// `dreamtonav watch`.

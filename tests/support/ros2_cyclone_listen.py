@@ -1,5 +1,7 @@
 #!/usr/bin/env python3
-"""A ROS 2 subscriber stand-in on Eclipse Cyclone DDS (PyPI `cyclonedds`), for the bridge test.
+"""A ROS 2 subscriber stand-in on Eclipse Cyclone DDS (PyPI `cyclonedds`), for the tests of
+`dtn-robot ros2-bridge` (robot-runtime/tests/ros2_bridge_cyclonedds.rs) and `dreamtonav send
+--ros2` (host-planner/tests/send_ros2.rs).
 
 The ROS 2 message types are declared here the way rosidl generates them for DDS (`@final`
 structs in the .msg field order, under the rmw type names `pkg::msg::dds_::Type_`) and read
@@ -7,12 +9,16 @@ from the rmw topic names (`rt/...`), with rclcpp's default QoS (reliable, volati
 transient local). Cyclone deserializes them itself, so a difference in type name, layout or QoS
 from `dtn-robot ros2-bridge`'s RustDDS endpoints shows as no match or as wrong values.
 
-Usage: ros2_cyclone_listen.py DOMAIN SECONDS. Prints `READY` when its readers exist and
-`SUMMARY <json>` at the end: samples per topic and the last sample of each, decoded.
+Usage: ros2_cyclone_listen.py DOMAIN SECONDS [--plan-topic TOPIC] [--only-plan]. Prints `READY`
+when its readers exist and `SUMMARY <json>` at the end: samples per topic and the last sample of
+each, decoded. The plan is read from TOPIC (default /dreamtonav/plan); with --only-plan nothing
+else is read and it ends a second after a plan arrives.
 Run with CYCLONEDDS_URI restricting Cyclone to the loopback interface.
 """
 
+import argparse
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -186,7 +192,9 @@ TOPICS = {
 
 def summary(topic, m):
     if topic == "/dreamtonav/plan":
-        return {"frame": m.header.frame_id, "points": [[p.pose.position.x, p.pose.position.y] for p in m.poses]}
+        yaw = [2.0 * math.atan2(p.pose.orientation.z, p.pose.orientation.w) for p in m.poses]
+        return {"frame": m.header.frame_id, "points": [[p.pose.position.x, p.pose.position.y] for p in m.poses],
+                "yaw": yaw, "stamp_sec": m.header.stamp.sec, "pose_frames": sorted({p.header.frame_id for p in m.poses})}
     if topic == "/odom":
         return {"frame": m.header.frame_id, "child": m.child_frame_id, "x": m.pose.pose.position.x, "y": m.pose.pose.position.y,
                 "vx": m.twist.twist.linear.x, "wz": m.twist.twist.angular.z, "stamp_sec": m.header.stamp.sec}
@@ -201,13 +209,22 @@ def summary(topic, m):
 
 
 def main():
-    domain, seconds = int(sys.argv[1]), float(sys.argv[2])
+    ap = argparse.ArgumentParser()
+    ap.add_argument("domain", type=int)
+    ap.add_argument("seconds", type=float)
+    ap.add_argument("--plan-topic", default="/dreamtonav/plan")
+    ap.add_argument("--only-plan", action="store_true")
+    a = ap.parse_args()
+    domain, seconds = a.domain, a.seconds
     dp = DomainParticipant(domain)
     readers = {}
     for topic, cls in TOPICS.items():
+        if a.only_plan and topic != "/dreamtonav/plan":
+            continue
+        name = a.plan_topic if topic == "/dreamtonav/plan" else topic
         durability = Policy.Durability.TransientLocal if topic == "/dreamtonav/plan" else Policy.Durability.Volatile
         qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), durability, Policy.History.KeepLast(10))
-        readers[topic] = DataReader(dp, Topic(dp, "rt" + topic, cls, qos=qos), qos=qos)
+        readers[topic] = DataReader(dp, Topic(dp, "rt/" + name.lstrip("/"), cls, qos=qos), qos=qos)
     print("READY", flush=True)
     counts, last = {}, {}
     end = time.time() + seconds
@@ -216,6 +233,9 @@ def main():
             for m in r.take(N=64):
                 counts[topic] = counts.get(topic, 0) + 1
                 last[topic] = summary(topic, m)
+        if a.only_plan and counts:
+            time.sleep(1.0)  # stay matched while the writer sees the acknowledgement
+            break
         time.sleep(0.01)
     print("SUMMARY " + json.dumps({"counts": counts, "last": last}), flush=True)
 
