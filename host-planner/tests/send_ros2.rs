@@ -8,6 +8,7 @@
 //!
 //! Needs python3 with cyclonedds (`pip install -r .ci/requirements.txt`); without it the test
 //! prints `SKIPPED: <reason>` and passes, unless CI is set.
+#![cfg(feature = "ros2")]
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
 
 #[path = "../../tests/support/ci.rs"]

@@ -71,9 +71,11 @@ fn host_planner_does_not_depend_on_the_robot_runtime() {
 }
 
 #[test]
-fn dds_is_only_in_the_robot_runtimes_go2_feature() {
+fn dds_is_only_behind_features() {
+    // The runtime's go2 / ros2-bridge features, the planner's ros2 feature (`send --ros2`).
     assert!(deps("robot-runtime", &[]).contains("rustdds"), "the default runtime has the Go2 driver");
     assert_none("robot-runtime (--no-default-features)", &deps("robot-runtime", &["--no-default-features"]), &["rustdds", "netdev"]);
-    assert_none("host-planner", &deps("host-planner", &[]), &["rustdds", "netdev"]);
+    assert!(deps("host-planner", &[]).contains("rustdds"), "the default planner has send --ros2");
+    assert_none("host-planner (--no-default-features)", &deps("host-planner", &["--no-default-features"]), &["rustdds", "netdev"]);
     assert_none("hw-config", &deps("hw-config", &[]), &["rustdds", "netdev"]);
 }

@@ -100,20 +100,27 @@ async fn shot(c: &Client, dirs: &[PathBuf], name: &str) {
     println!("screenshot {name}: {} bytes in {}", png.len(), dirs[0].display());
 }
 
-/// The median first contentful paint of `page` (a file) over 3 loads, ms.
-async fn first_paint_ms(c: &Client, page: &Path) -> f64 {
+/// The median first contentful paint of `page` (a file) over 3 loads, ms; `None` when the browser
+/// recorded none (the entry comes after the first frame is painted: it is polled for 3 s).
+async fn first_paint_ms(c: &Client, page: &Path) -> Option<f64> {
     let mut samples = Vec::new();
     for _ in 0..3 {
         c.goto(&format!("file://{}", page.display())).await.unwrap();
         c.wait().for_element(Locator::Css(r#"body[data-ready="1"]"#)).await.unwrap();
-        let paint = c
-            .execute("const p = performance.getEntriesByName('first-contentful-paint')[0]; return p ? p.startTime : null;", vec![])
-            .await
-            .unwrap();
-        samples.push(paint.as_f64().unwrap_or_else(|| panic!("no first-contentful-paint entry for {}", page.display())));
+        for _ in 0..30 {
+            let paint = c
+                .execute("const p = performance.getEntriesByName('first-contentful-paint')[0]; return p ? p.startTime : null;", vec![])
+                .await
+                .unwrap();
+            if let Some(ms) = paint.as_f64() {
+                samples.push(ms);
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
     }
     samples.sort_by(f64::total_cmp);
-    samples[1]
+    samples.get(samples.len() / 2).copied()
 }
 
 /// Plans `example`'s first command from the page; the run's state once it has finished.
@@ -232,11 +239,13 @@ async fn plan_review_approve_and_watch_in_headless_chromium() {
     let size = std::fs::metadata(&report).unwrap().len();
     let peer = dir.join("peer.html");
     std::fs::write(&peer, "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>peer</title></head><body><h1>peer</h1><p>A minimal page.</p><script>document.body.dataset.ready = '1';</script></body></html>").unwrap();
-    let (page_ms, peer_ms) = (first_paint_ms(&c, &report).await, first_paint_ms(&c, &peer).await);
-    println!(
-        "report.html: {size} bytes; first contentful paint median {page_ms:.0} ms against {peer_ms:.0} ms for a minimal page ({:.1}x; headless chromium, this machine)",
-        page_ms / peer_ms.max(1.0)
-    );
+    match (first_paint_ms(&c, &report).await, first_paint_ms(&c, &peer).await) {
+        (Some(page_ms), Some(peer_ms)) => println!(
+            "report.html: {size} bytes; first contentful paint median {page_ms:.0} ms against {peer_ms:.0} ms for a minimal page ({:.1}x; headless chromium, this machine)",
+            page_ms / peer_ms.max(1.0)
+        ),
+        (page, peer) => println!("report.html: {size} bytes; first contentful paint not recorded by this browser (report {page:?}, minimal page {peer:?})"),
+    }
     assert!(size < 400_000, "report.html is {size} bytes");
 
     c.close().await.unwrap();

@@ -226,6 +226,13 @@ pub fn send(a: &SendArgs) -> Result<ExitCode, Failure> {
 
 /// `send --ros2 TOPIC`: publishes and waits for a subscriber's acknowledgement; exit code
 /// [`exit_code::LINK_FAILED`] when none acknowledged within `--timeout-s`.
+#[cfg(not(feature = "ros2"))]
+fn send_ros2(_: &Plan, _: &str, _: &SendArgs) -> Result<ExitCode, Failure> {
+    Err(Failure { code: exit_code::MISSING_DEPENDENCY, message: "send --ros2: this dreamtonav was built without the `ros2` feature".into() })
+}
+
+/// See the other `send_ros2`.
+#[cfg(feature = "ros2")]
 fn send_ros2(plan: &Plan, topic: &str, a: &SendArgs) -> Result<ExitCode, Failure> {
     use host_planner::link::ros2::{Ros2Error, Ros2Target, publish};
     let bad = |message: String| Failure { code: exit_code::BAD_INPUT, message };

@@ -18,10 +18,11 @@
 //! Frames are read header-first with [`frame_len_from_header`] into a bounded buffer; a read
 //! timeout never splits a frame.
 //!
-//! Plans come from JSON files ([`plan_file`]); [`ros2`] publishes one on a ROS 2 graph instead
-//! (`send --ros2`).
+//! Plans come from JSON files ([`plan_file`]); `ros2` (feature `ros2`, default) publishes one on a ROS 2
+//! graph instead (`send --ros2`).
 
 pub mod plan_file;
+#[cfg(feature = "ros2")]
 pub mod ros2;
 
 use std::collections::VecDeque;
