@@ -157,6 +157,11 @@ pub struct Thresholds {
     pub accel_margin: f64,
     /// The window the speed, yaw rate and acceleration are measured over, s (default 0.5 s).
     pub rate_window_s: f64,
+    /// The yaw rate is judged only over windows in which the robot moved at least this far, m
+    /// (default 0.10 m): the track's heading is the direction it travels, which a robot at rest
+    /// or turning in place does not show (its measured position wanders by a few cm as its
+    /// outline turns, and the direction of that wander is noise, not a heading).
+    pub yaw_min_travel_m: f64,
     /// A lasting jump — between the medians of the [`TELEPORT_WINDOW`] raw measurements before a
     /// frame and of that frame's and the next ones — beyond `max(teleport_speed_factor ×
     /// max_linear_m_s × Δt, teleport_min_m)`, Δt between the windows' middle frames, is a
@@ -201,6 +206,7 @@ impl Default for Thresholds {
             limit_margin: 1.5,
             accel_margin: 3.0,
             rate_window_s: 0.5,
+            yaw_min_travel_m: 0.10,
             teleport_speed_factor: 3.0,
             teleport_min_m: 0.25,
             max_size_spread: 1.35,
@@ -474,18 +480,24 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
     // Physically possible: rates over a window, on the smoothed track.
     let w = ((th.rate_window_s / dt).round() as usize).max(1);
     let (mut vmax, mut vmax_t, mut wmax, mut wmax_t) = (0.0f64, 0.0, 0.0f64, 0.0);
+    let (mut yaw_windows, mut yaw_judged) = (0usize, 0usize);
     let mut speeds = Vec::with_capacity(f.len());
     for i in 0..f.len().saturating_sub(w) {
         let (a, b) = (&f[i], &f[i + w]);
         let span = (b.t_s - a.t_s).max(1e-6);
-        let v = (b.x_m - a.x_m).hypot(b.y_m - a.y_m) / span;
+        let travel = (b.x_m - a.x_m).hypot(b.y_m - a.y_m);
+        let v = travel / span;
         let yaw = shared_types::geometry::wrap_angle_rad(b.yaw_rad - a.yaw_rad).abs() / span;
         speeds.push((0.5 * (a.t_s + b.t_s), v));
         if v > vmax {
             (vmax, vmax_t) = (v, a.t_s);
         }
-        if yaw > wmax {
-            (wmax, wmax_t) = (yaw, a.t_s);
+        yaw_windows += 1;
+        if travel >= th.yaw_min_travel_m {
+            yaw_judged += 1;
+            if yaw > wmax {
+                (wmax, wmax_t) = (yaw, a.t_s);
+            }
         }
     }
     let vlim = e.limits.max_linear_m_s * th.limit_margin;
@@ -504,7 +516,10 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
         wlim,
         "rad/s",
         wmax <= wlim,
-        format!("top yaw rate {wmax:.2} rad/s at t = {wmax_t:.2} s (limit {:.2} rad/s × {:.1})", e.limits.max_angular_rad_s, th.limit_margin),
+        format!(
+            "top yaw rate {wmax:.2} rad/s at t = {wmax_t:.2} s (limit {:.2} rad/s × {:.1}; over the {yaw_judged} of {yaw_windows} windows in which the robot moved {:.2} m or more)",
+            e.limits.max_angular_rad_s, th.limit_margin, th.yaw_min_travel_m
+        ),
     ));
     let (mut amax, mut amax_t) = (0.0f64, 0.0);
     for i in 0..speeds.len().saturating_sub(w) {
@@ -817,6 +832,24 @@ mod tests {
         let v = run(&good(), Some(GOAL), &[box_far]);
         assert!(v.passed, "{}", v.summary());
         assert_eq!(v.checks.len(), 12);
+    }
+
+    #[test]
+    fn the_yaw_rate_is_judged_where_the_robot_travels_not_where_it_stands() {
+        // At rest after 4.5 s: a heading that flips by 3 rad every few frames (the direction of a
+        // few cm of wander) is not judged.
+        let mut f = good();
+        for (i, x) in f.iter_mut().enumerate().skip(76) {
+            x.yaw_rad = if (i / 3) % 2 == 0 { 2.8 } else { -0.3 };
+        }
+        assert!(!failed(&run(&f, Some(GOAL), &[])).contains(&CheckKind::YawRate));
+        // While it drives (t = 1..2 s, 0.35 m and more per 0.5 s), the same flip fails.
+        let mut f = good();
+        for (i, x) in f.iter_mut().enumerate().take(32).skip(16) {
+            x.yaw_rad = if (i / 3) % 2 == 0 { 2.8 } else { -0.3 };
+        }
+        let v = run(&f, Some(GOAL), &[]);
+        assert!(failed(&v).contains(&CheckKind::YawRate), "{}", v.summary());
     }
 
     #[test]
