@@ -166,6 +166,36 @@ fn path_msg(points: &[(f64, f64, f64)], ns: u64) -> ros2::Path {
     }
 }
 
+/// `frame` shrunk `k` times: each pixel the mean of a `k` × `k` block (a last partial row or
+/// column of blocks is left out); `None` for a frame smaller than one block or whose data is short.
+fn shrink(frame: &crate::video::Frame, k: u32) -> Option<image::RgbImage> {
+    let (w, h, k) = (frame.width as usize, frame.height as usize, k as usize);
+    let (ow, oh) = (w / k, h / k);
+    if ow == 0 || oh == 0 || frame.data.len() < w * h * 3 {
+        return None;
+    }
+    let mut out = vec![0u8; ow * oh * 3];
+    let mut sums = vec![0u32; ow * 3];
+    let half = (k * k / 2) as u32;
+    for oy in 0..oh {
+        sums.iter_mut().for_each(|s| *s = 0);
+        for row in frame.data[oy * k * w * 3..(oy + 1) * k * w * 3].chunks_exact(w * 3) {
+            for (ox, block) in row[..ow * k * 3].chunks_exact(k * 3).enumerate() {
+                for px in block.chunks_exact(3) {
+                    sums[3 * ox] += u32::from(px[0]);
+                    sums[3 * ox + 1] += u32::from(px[1]);
+                    sums[3 * ox + 2] += u32::from(px[2]);
+                }
+            }
+        }
+        let n = (k * k) as u32;
+        for (o, s) in out[oy * ow * 3..(oy + 1) * ow * 3].iter_mut().zip(&sums) {
+            *o = ((s + half) / n) as u8;
+        }
+    }
+    image::RgbImage::from_raw(ow as u32, oh as u32, out)
+}
+
 fn jpeg(img: &image::RgbImage) -> Result<Vec<u8>, String> {
     let mut out = Vec::new();
     image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, JPEG_QUALITY)
@@ -204,10 +234,13 @@ pub fn write_run(path: &Path, run: &RunRecord<'_>) -> Result<Recorded, RecordErr
         let msg = CompressedImage { header: header(t0, CAMERA_FRAME), format: format.into(), data: bytes };
         out.write("/dreamtonav/scene/compressed", t0, &ros2::encode(&msg)?)?;
     }
-    // The frames' images, scaled to at most MAX_IMAGE_WIDTH_PX wide.
+    // The frames' images, shrunk by the smallest whole factor that makes them at most
+    // MAX_IMAGE_WIDTH_PX wide (k × k means: exact, and fast, where a general resampler costs
+    // more than the JPEG encoding).
     let (w, h) = (run.camera.width_px, run.camera.height_px);
-    let scale = if w > MAX_IMAGE_WIDTH_PX { f64::from(MAX_IMAGE_WIDTH_PX) / f64::from(w) } else { 1.0 };
-    let (sw, sh) = (((f64::from(w) * scale).round() as u32).max(1), ((f64::from(h) * scale).round() as u32).max(1));
+    let k = w.div_ceil(MAX_IMAGE_WIDTH_PX).max(1);
+    let scale = 1.0 / f64::from(k);
+    let (sw, sh) = ((w / k).max(1), (h / k).max(1));
     let c = run.camera;
     let (fx, fy, cx, cy) = (c.fx * scale, c.fy * scale, c.cx * scale, c.cy * scale);
     let info = |ns: u64| CameraInfo {
@@ -228,9 +261,7 @@ pub fn write_run(path: &Path, run: &RunRecord<'_>) -> Result<Recorded, RecordErr
         let frame = frame.map_err(|e| RecordError::Io { path: run.video.to_path_buf(), message: e.to_string() })?;
         let Some(rec) = run.frames.get(i) else { break };
         let ns = at(rec.t_s);
-        let Some(img) = image::RgbImage::from_raw(frame.width, frame.height, frame.data) else { continue };
-        // (DynamicImage's box-filter thumbnail is compiled in the image crate, optimised in every profile.)
-        let img = if scale < 1.0 { image::DynamicImage::ImageRgb8(img).thumbnail_exact(sw, sh).into_rgb8() } else { img };
+        let Some(img) = (if k > 1 { shrink(&frame, k) } else { image::RgbImage::from_raw(frame.width, frame.height, frame.data) }) else { continue };
         let data = jpeg(&img).map_err(|e| RecordError::Io { path: run.video.to_path_buf(), message: format!("frame {i}: {e}") })?;
         out.write("/dreamtonav/dream/compressed", ns, &ros2::encode(&CompressedImage { header: header(ns, CAMERA_FRAME), format: "jpeg".into(), data })?)?;
         out.write("/dreamtonav/camera_info", ns, &ros2::encode(&info(ns))?)?;
@@ -266,4 +297,23 @@ pub fn write_run(path: &Path, run: &RunRecord<'_>) -> Result<Recorded, RecordErr
     drop(out.w);
     let bytes = std::fs::metadata(path).map_err(io)?.len();
     Ok(Recorded { path: path.to_path_buf(), bytes, messages: out.messages, topics: out.channels.keys().map(|t| t.to_string()).collect() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_shrinks_by_block_means() {
+        // 5 × 3 pixels, k = 2: a 2 × 1 image; the fifth column and third row are left out.
+        let data: Vec<u8> = (0..5 * 3).flat_map(|i| [i as u8 * 10, 100, 255 - i as u8]).collect();
+        let frame = crate::video::Frame { index: 0, width: 5, height: 3, data };
+        let img = shrink(&frame, 2).unwrap();
+        assert_eq!(img.dimensions(), (2, 1));
+        // Block (0,0): pixels 0, 1, 5, 6 → red (0 + 10 + 50 + 60) / 4 = 30.
+        assert_eq!(img.get_pixel(0, 0).0, [30, 100, 252]);
+        assert_eq!(img.get_pixel(1, 0).0, [50, 100, 250]);
+        assert!(shrink(&crate::video::Frame { index: 0, width: 1, height: 1, data: vec![0; 3] }, 2).is_none());
+        assert!(shrink(&crate::video::Frame { index: 0, width: 4, height: 4, data: vec![0; 3] }, 2).is_none(), "short data");
+    }
 }
