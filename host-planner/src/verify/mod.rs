@@ -158,10 +158,16 @@ pub struct Thresholds {
     /// The window the speed, yaw rate and acceleration are measured over, s (default 0.5 s).
     pub rate_window_s: f64,
     /// The yaw rate is judged only over windows in which the robot moved at least this far, m
-    /// (default 0.10 m): the track's heading is the direction it travels, which a robot at rest
+    /// (default 0.10 m): the heading judged is the direction it travels, which a robot at rest
     /// or turning in place does not show (its measured position wanders by a few cm as its
     /// outline turns, and the direction of that wander is noise, not a heading).
     pub yaw_min_travel_m: f64,
+    /// The direction of travel at a frame is the chord over this much path centred on it, m
+    /// (default 0.3 m): long enough that a legged robot's gait sway (a few cm, about one sway
+    /// per stride) averages out, short enough that a real spin shows — on a circle the chord
+    /// turns as fast as the tangent. Where the chord is under half that path (wander back and
+    /// forth) there is no direction of travel.
+    pub heading_arc_m: f64,
     /// A lasting jump — between the medians of the [`TELEPORT_WINDOW`] raw measurements before a
     /// frame and of that frame's and the next ones — beyond `max(teleport_speed_factor ×
     /// max_linear_m_s × Δt, teleport_min_m)`, Δt between the windows' middle frames, is a
@@ -207,6 +213,7 @@ impl Default for Thresholds {
             accel_margin: 3.0,
             rate_window_s: 0.5,
             yaw_min_travel_m: 0.10,
+            heading_arc_m: 0.3,
             teleport_speed_factor: 3.0,
             teleport_min_m: 0.25,
             max_size_spread: 1.35,
@@ -479,6 +486,7 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
 
     // Physically possible: rates over a window, on the smoothed track.
     let w = ((th.rate_window_s / dt).round() as usize).max(1);
+    let travel_heading = travel_headings(f, th.heading_arc_m);
     let (mut vmax, mut vmax_t, mut wmax, mut wmax_t) = (0.0f64, 0.0, 0.0f64, 0.0);
     let (mut yaw_windows, mut yaw_judged) = (0usize, 0usize);
     let mut speeds = Vec::with_capacity(f.len());
@@ -487,13 +495,18 @@ pub fn verify(e: &Evidence<'_>, th: &Thresholds) -> Verification {
         let span = (b.t_s - a.t_s).max(1e-6);
         let travel = (b.x_m - a.x_m).hypot(b.y_m - a.y_m);
         let v = travel / span;
-        let yaw = shared_types::geometry::wrap_angle_rad(b.yaw_rad - a.yaw_rad).abs() / span;
+        let yaw = match (travel_heading[i], travel_heading[i + w]) {
+            (Some(ha), Some(hb)) => Some(shared_types::geometry::wrap_angle_rad(hb - ha).abs() / span),
+            _ => None,
+        };
         speeds.push((0.5 * (a.t_s + b.t_s), v));
         if v > vmax {
             (vmax, vmax_t) = (v, a.t_s);
         }
         yaw_windows += 1;
-        if travel >= th.yaw_min_travel_m {
+        if let Some(yaw) = yaw
+            && travel >= th.yaw_min_travel_m
+        {
             yaw_judged += 1;
             if yaw > wmax {
                 (wmax, wmax_t) = (yaw, a.t_s);
@@ -730,6 +743,32 @@ pub const TARGET_SLACK_M: f64 = 0.3;
 /// Raw measurements on each side of a frame whose medians the teleport check compares.
 pub const TELEPORT_WINDOW: usize = 3;
 
+/// Each frame's direction of travel: the chord between the track's points `arc_m / 2` of path
+/// before and after it (`None` within that much of either end, and where the chord is under half
+/// the path between its ends).
+fn travel_headings(f: &[FrameEvidence], arc_m: f64) -> Vec<Option<f64>> {
+    let mut s = Vec::with_capacity(f.len());
+    let mut total = 0.0;
+    for (i, x) in f.iter().enumerate() {
+        if i > 0 {
+            total += (x.x_m - f[i - 1].x_m).hypot(x.y_m - f[i - 1].y_m);
+        }
+        s.push(total);
+    }
+    let half = 0.5 * arc_m;
+    (0..f.len())
+        .map(|i| {
+            let back = s[..=i].iter().rposition(|&v| v <= s[i] - half)?;
+            let ahead = i + s[i..].iter().position(|&v| v >= s[i] + half)?;
+            let (a, b) = (&f[back], &f[ahead]);
+            // Wander back and forth (a robot at rest, measured a few cm off each frame) makes
+            // path without a chord: no direction of travel there.
+            let chord = (b.x_m - a.x_m).hypot(b.y_m - a.y_m);
+            (chord >= 0.5 * (s[ahead] - s[back])).then(|| (b.y_m - a.y_m).atan2(b.x_m - a.x_m))
+        })
+        .collect()
+}
+
 /// The component-wise median of some points (the upper middle for an even count).
 fn median_xy(points: &[(usize, (f64, f64))]) -> (f64, f64) {
     let mut xs: Vec<f64> = points.iter().map(|p| p.1 .0).collect();
@@ -835,18 +874,25 @@ mod tests {
     }
 
     #[test]
-    fn the_yaw_rate_is_judged_where_the_robot_travels_not_where_it_stands() {
-        // At rest after 4.5 s: a heading that flips by 3 rad every few frames (the direction of a
-        // few cm of wander) is not judged.
+    fn the_yaw_rate_is_the_turn_of_the_direction_of_travel() {
+        // At rest after 4.5 s: 3 cm of wander in changing directions is not judged.
         let mut f = good();
         for (i, x) in f.iter_mut().enumerate().skip(76) {
+            x.y_m += 0.03 * ((i as f64) * 1.7).sin();
             x.yaw_rad = if (i / 3) % 2 == 0 { 2.8 } else { -0.3 };
         }
         assert!(!failed(&run(&f, Some(GOAL), &[])).contains(&CheckKind::YawRate));
-        // While it drives (t = 1..2 s, 0.35 m and more per 0.5 s), the same flip fails.
+        // A legged robot's sway while it drives (4 cm, one per 0.3 m of path) is not a turn.
         let mut f = good();
+        f.iter_mut().for_each(|x| x.y_m += 0.04 * (x.x_m / 0.3 * std::f64::consts::TAU).sin());
+        let v = run(&f, Some(GOAL), &[]);
+        assert!(!failed(&v).contains(&CheckKind::YawRate), "{}", v.summary());
+        // A spin while driving: a 0.1 m circle at 0.6 m/s (6 rad/s) between t = 1 and 2 s.
+        let mut f = good();
+        let (cx, cy) = (f[16].x_m, f[16].y_m + 0.1);
         for (i, x) in f.iter_mut().enumerate().take(32).skip(16) {
-            x.yaw_rad = if (i / 3) % 2 == 0 { 2.8 } else { -0.3 };
+            let a = 0.6 / 0.1 * (i - 16) as f64 / 16.0 - std::f64::consts::FRAC_PI_2;
+            (x.x_m, x.y_m) = (cx + 0.1 * a.cos(), cy + 0.1 * a.sin());
         }
         let v = run(&f, Some(GOAL), &[]);
         assert!(failed(&v).contains(&CheckKind::YawRate), "{}", v.summary());
