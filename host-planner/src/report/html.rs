@@ -39,7 +39,9 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
 /// A JSON value as text that is safe inside `<script type="application/json">` (no `</`, no
 /// `<!--`).
 fn script_json(v: &Value) -> String {
-    v.to_string().replace("</", "<\\/").replace("<!--", "<\\!--")
+    // '<', '>' and '&' occur only inside JSON strings, where \u escapes mean the same: neither
+    // "</script>" nor "<!--" can appear, and the text is still valid JSON.
+    v.to_string().replace('<', "\\u003c").replace('>', "\\u003e").replace('&', "\\u0026")
 }
 
 /// The page for `data` (a `{"kind": "run" | "eval", ...}` object) with `title`.
