@@ -13,13 +13,11 @@
 
 #[path = "../../tests/support/ci.rs"]
 mod ci;
+#[path = "../../tests/support/cyclone.rs"]
+mod cyclone;
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
-
-const CYCLONE_LOOPBACK: &str = "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces></General>\
-    <Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>20</MaxAutoParticipantIndex></Discovery></Domain></CycloneDDS>";
 
 const PLAN: &str = r#"{
   "plan_id": 4242,
@@ -32,11 +30,7 @@ const PLAN: &str = r#"{
 
 #[test]
 fn cyclone_dds_gets_the_plan_as_a_latched_nav_msgs_path() {
-    let ok = Command::new("python3").args(["-c", "import cyclonedds.domain"]).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
-    if !ok {
-        let reason = "python3 with cyclonedds not found (pip install -r .ci/requirements.txt)";
-        assert!(!ci::ci(), "CI is set and {reason}");
-        println!("SKIPPED: {reason}");
+    if !cyclone::available(ci::ci()) {
         return;
     }
     let dir = std::env::temp_dir().join(format!("dtn-send-ros2-{}", std::process::id()));
@@ -54,11 +48,11 @@ fn cyclone_dds_gets_the_plan_as_a_latched_nav_msgs_path() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_secs(1));
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/support/ros2_cyclone_listen.py");
+    let script = cyclone::listener();
     let listen = Command::new("python3")
         .arg(&script)
         .args([domain.to_string().as_str(), "45", "--plan-topic", "/dtn_test/plan", "--only-plan"])
-        .env("CYCLONEDDS_URI", CYCLONE_LOOPBACK)
+        .env("CYCLONEDDS_URI", cyclone::LOOPBACK)
         .output()
         .unwrap();
     let sent = send.wait_with_output().unwrap();

@@ -13,9 +13,10 @@
 
 #[path = "../../tests/support/ci.rs"]
 mod ci;
+#[path = "../../tests/support/cyclone.rs"]
+mod cyclone;
 
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -28,16 +29,9 @@ use robot_runtime::ros2_bridge::{BridgeOptions, run};
 use shared_types::geometry::Pose2;
 use shared_types::ipc::{DriverStatus, FollowerStatus, Odometry, PathPoint, PlanBuffer, VelocityCommand};
 
-const CYCLONE_LOOPBACK: &str = "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces></General>\
-    <Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>20</MaxAutoParticipantIndex></Discovery></Domain></CycloneDDS>";
-
 #[test]
 fn cyclone_dds_reads_the_bridge_s_ros2_topics() {
-    let ok = Command::new("python3").args(["-c", "import cyclonedds.domain"]).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
-    if !ok {
-        let reason = "python3 with cyclonedds not found (pip install -r .ci/requirements.txt)";
-        assert!(!ci::ci(), "CI is set and {reason}");
-        println!("SKIPPED: {reason}");
+    if !cyclone::available(ci::ci()) {
         return;
     }
     let settings = IpcSettings::unique_for_test("ros2br");
@@ -70,11 +64,11 @@ fn cyclone_dds_reads_the_bridge_s_ros2_topics() {
     plan_pub.publish(plan, monotonic_now_ns()).unwrap();
     std::thread::sleep(Duration::from_millis(300));
 
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/support/ros2_cyclone_listen.py");
+    let script = cyclone::listener();
     let mut child = Command::new("python3")
         .arg(&script)
         .args([domain.to_string(), "8".into()])
-        .env("CYCLONEDDS_URI", CYCLONE_LOOPBACK)
+        .env("CYCLONEDDS_URI", cyclone::LOOPBACK)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
