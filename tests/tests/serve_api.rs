@@ -54,6 +54,26 @@ fn post(url: &str, headers: &[(&str, &str)], body: &[u8]) -> (u16, String) {
 
 const APP: (&str, &str) = ("X-DreamToNav", "1");
 
+/// POSTs `len` zero bytes to `path` over a raw connection in 64 KB pieces, 5 ms apart; the whole
+/// reply as text. Panics (the test fails) if a write or the read fails.
+fn slow_post(addr: &str, path: &str, len: usize) -> String {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+    write!(s, "POST {path} HTTP/1.1\r\nHost: {addr}\r\nX-DreamToNav: 1\r\nContent-Length: {len}\r\nConnection: close\r\n\r\n").unwrap();
+    let piece = vec![0u8; 65_536];
+    let mut sent = 0;
+    while sent < len {
+        let n = piece.len().min(len - sent);
+        s.write_all(&piece[..n]).unwrap_or_else(|e| panic!("writing the body at byte {sent}: {e}"));
+        sent += n;
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut reply = Vec::new();
+    s.read_to_end(&mut reply).unwrap_or_else(|e| panic!("reading the reply: {e}"));
+    String::from_utf8_lossy(&reply).into_owned()
+}
+
 fn json(body: &str) -> serde_json::Value {
     serde_json::from_str(body).unwrap_or_else(|e| panic!("{e}: {body}"))
 }
@@ -107,7 +127,14 @@ fn uploads_are_checked_and_bad_requests_named() {
     let (status, body) = post(&format!("{b}/api/uploads"), &[APP], b"this is a text file, not a photo");
     assert_eq!(status, 400, "{body}");
     assert!(json(&body)["error"].as_str().unwrap().contains("not a PNG, JPEG or WebP image"), "{body}");
-    let (status, body) = post(&format!("{b}/api/uploads"), &[APP], &vec![0u8; 1_500_000]);
+    // Three times the limit, sent slowly (as over a real network): the server reads the rest and
+    // throws it away before it answers, so the client, still sending, gets the 413 rather than
+    // a broken pipe (CI saw one at 1.5 MB when the server stopped reading at the limit).
+    let reply = slow_post(b.trim_start_matches("http://"), "/api/uploads", 3_000_000);
+    assert!(reply.starts_with("HTTP/1.1 413"), "{reply}");
+    assert!(reply.contains("1 MB limit"), "{reply}");
+    // And sent as fast as the client can.
+    let (status, body) = post(&format!("{b}/api/uploads"), &[APP], &vec![0u8; 4_000_000]);
     assert_eq!(status, 413, "{body}");
     assert!(body.contains("1 MB limit"), "{body}");
     let scene = std::fs::read(serve::examples().join("ugv-red-blue/scene.png")).unwrap();

@@ -143,9 +143,50 @@ pub fn check_image(bytes: &[u8]) -> Result<&'static str, String> {
     Ok(ext)
 }
 
-async fn upload(State(state): State<Shared>, body: Body) -> Result<Json<serde_json::Value>, Refusal> {
+/// How much of an oversize upload is read and thrown away before the 413 goes out, as a
+/// multiple of the limit: a client still sending its body when the server closes the
+/// connection gets a broken pipe instead of the reply (browsers show "connection reset"), so
+/// the server reads on to the body's end, up to this much or [`DRAIN_FOR`].
+const DRAIN_FACTOR: usize = 16;
+/// The longest an oversize upload is drained.
+const DRAIN_FOR: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// The whole body if it is at most `limit` bytes; `None` if it is bigger (read to its end,
+/// kept nothing), broken, or still coming after [`DRAIN_FOR`].
+async fn read_limited(body: Body, limit: usize) -> Option<Bytes> {
+    use http_body_util::BodyExt;
+    let mut body = body;
+    let mut kept: Vec<u8> = Vec::new();
+    let mut seen = 0usize;
+    let deadline = tokio::time::Instant::now() + DRAIN_FOR;
+    loop {
+        let frame = match tokio::time::timeout_at(deadline, body.frame()).await {
+            Ok(Some(Ok(frame))) => frame,
+            Ok(None) => break,
+            Ok(Some(Err(_))) | Err(_) => return None,
+        };
+        let Ok(data) = frame.into_data() else { continue };
+        seen = seen.saturating_add(data.len());
+        if seen <= limit {
+            kept.extend_from_slice(&data);
+        } else {
+            kept = Vec::new();
+            if seen > limit.saturating_mul(DRAIN_FACTOR) {
+                return None;
+            }
+        }
+    }
+    (seen <= limit).then(|| Bytes::from(kept))
+}
+
+async fn upload(State(state): State<Shared>, headers: HeaderMap, body: Body) -> Result<Json<serde_json::Value>, Refusal> {
     let limit = state.max_upload_bytes;
-    let bytes: Bytes = axum::body::to_bytes(body, limit).await.map_err(|_| Refusal { status: 413, message: format!("the upload is larger than the {} MB limit", limit / 1_000_000) })?;
+    let too_big = Refusal { status: 413, message: format!("the upload is larger than the {} MB limit", limit / 1_000_000) };
+    let announced = headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<usize>().ok());
+    if announced.is_some_and(|n| n > limit.saturating_mul(DRAIN_FACTOR)) {
+        return Err(too_big); // far too big to read through: refused at once
+    }
+    let bytes = read_limited(body, limit).await.ok_or(too_big)?;
     let checked = tokio::task::spawn_blocking(move || check_image(&bytes).map(|ext| (ext, bytes))).await.map_err(|e| Refusal { status: 500, message: e.to_string() })?;
     let (ext, bytes) = checked.map_err(Refusal::bad)?;
     let id = state.add_upload(&bytes, ext)?;
