@@ -277,6 +277,7 @@ fn build_report(
                     box_source: o.source,
                     measured: p.measured_xy_m,
                     fit_rms_px: p.fit_rms_px,
+                    fit_yaw: p.fit_yaw,
                     camera: FrameCamera { x: cc.x, y: cc.y, z: cc.z, status: c.status, inliers: c.inliers, reprojection_rms_px: c.reprojection_rms_px, keyframe: c.is_keyframe },
                 }
             })

@@ -133,6 +133,7 @@ mod tests {
             flag: PointFlag::Measured,
             measured_xy_m: Some((x_m, 0.0)),
             fit_rms_px: None,
+            fit_yaw: None,
         };
         let t = Trajectory { points: vec![point(1.0, 0.0), point(2.0, std::f64::consts::FRAC_PI_2)], stats: TrajectoryStats::default(), method: PoseMethod::GroundFit, start_heading: None };
         assert_eq!(to_reference_point(t.clone(), (0.0, 0.0)), t);

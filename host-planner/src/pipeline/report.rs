@@ -218,6 +218,8 @@ pub struct FrameRow {
     pub measured: Option<(f64, f64)>,
     /// The ground fit's RMS, px.
     pub fit_rms_px: Option<f64>,
+    /// The ground fit's own yaw and σ (no heading prior; up to a half turn), rad.
+    pub fit_yaw: Option<(f64, f64)>,
     /// The camera.
     pub camera: FrameCamera,
 }
