@@ -171,15 +171,8 @@ pub fn extract(mut req: ExtractRequest<'_>) -> Result<ExtractOutcome, PipelineEr
     }
     let rejected = !verification.passed;
     let truth = inputs.truth.as_ref().and_then(|tr| compare_with_truth(&found.trajectory.points, tr));
-    let staged = write_outputs(&mut req, &inputs, &mut seen, &found, &routed, rejected, &mut timer)?;
-    let recording = if req.record_mcap {
-        let t = timer.start();
-        let r = record_run(&req, &inputs, &seen, &found, &routed, &staged.staging.path(RUN_MCAP))?;
-        timer.add("mcap", t);
-        Some(r)
-    } else {
-        None
-    };
+    let mut staged = write_outputs(&mut req, &inputs, &mut seen, &found, &routed, rejected, &mut timer)?;
+    let recording = staged.recording.take();
     // report.json and the plan, last.
     let mut timings: Vec<(String, f64)> = req.dreamed.as_ref().map(|d| d.timings().to_vec()).unwrap_or_default();
     let upstream_s: f64 = timings.iter().map(|(_, s)| s).sum();
@@ -295,9 +288,17 @@ fn build_report(
 /// The run recording's file name.
 pub const RUN_MCAP: &str = "run.mcap";
 
-/// Writes the run as `run.mcap` at `path` ([`crate::record`]).
-fn record_run(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: &Located, routed: &super::route::Routed, path: &std::path::Path) -> Result<crate::record::Recorded, PipelineError> {
-    use crate::record::{write_run, FrameRecord, RunRecord};
+/// What `run.mcap` is made of ([`crate::record::RunRecord`] borrows it): per frame the camera
+/// pose, the smoothed and measured robot positions and its box; the plan with headings; the
+/// time origin.
+pub(super) struct RecordData {
+    pub frames: Vec<crate::record::FrameRecord>,
+    pub plan: Vec<(f64, f64, f64)>,
+    pub start_unix_ns: u64,
+}
+
+pub(super) fn record_data(req: &ExtractRequest<'_>, seen: &Observed, found: &Located, routed: &super::route::Routed) -> RecordData {
+    use crate::record::FrameRecord;
     let frames: Vec<FrameRecord> = found
         .trajectory
         .points
@@ -323,14 +324,5 @@ fn record_run(req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found:
         }
         headed.push((x, y, yaw));
     }
-    let start_unix_ns = req.created_unix_ms.saturating_mul(1_000_000);
-    let run = RunRecord {
-        video: req.video,
-        camera: &inputs.camera,
-        scene_image: req.dreamed.as_ref().map(|d| d.scene_image.as_path()),
-        frames: &frames,
-        plan: &headed,
-        start_unix_ns,
-    };
-    write_run(path, &run).map_err(|e| PipelineError::Report(crate::report::ReportError::Io { path: path.to_path_buf(), message: e.to_string() }))
+    RecordData { frames, plan: headed, start_unix_ns: req.created_unix_ms.saturating_mul(1_000_000) }
 }

@@ -3,11 +3,13 @@
 //!
 //! In: the [`Inputs`], what stages 1–3 made ([`Observed`], [`Located`], [`Routed`]). Out: a
 //! [`Staged`] run — the [`Staging`] folder holding `trajectory.csv`, `plan.bin`, `overlay.png`,
-//! `plot.png` and (when asked and ffmpeg is there) `annotated.mp4`, drawn from a second pass
-//! over the video (written at half size for frames from [`ANNOTATE_HALF_FROM_PX`] wide); pixels
-//! of the video's frames, positions in the plan frame (m).
+//! `plot.png`, (when asked and ffmpeg is there) `annotated.mp4`, drawn from a second pass
+//! over the video (written at half size for frames from [`ANNOTATE_HALF_FROM_PX`] wide), and
+//! (when asked) `run.mcap` ([`crate::record`]), whose pictures come from that same pass where
+//! there is one; pixels of the video's frames, positions in the plan frame (m).
 
-use super::extract::{ExtractRequest, Timer};
+use super::extract::{record_data, ExtractRequest, Timer, RUN_MCAP};
+use crate::record::{Recorder, RunRecord};
 use super::locate::Located;
 use super::observe::{Inputs, Observed};
 use super::route::Routed;
@@ -26,27 +28,12 @@ pub struct Staged {
     pub annotated: bool,
     /// Why an output was left out.
     pub note: Option<&'static str>,
+    /// `run.mcap`, when asked for ([`crate::record`]).
+    pub recording: Option<crate::record::Recorded>,
 }
 
 /// annotated.mp4 is written at half size from this frame width up, px.
 pub const ANNOTATE_HALF_FROM_PX: u32 = 960;
-
-/// `out` (half `frame`'s even size) = the 2×2 means of `frame`.
-fn halve(frame: &video::Frame, out: &mut video::Frame) {
-    let (w, ow, oh) = (frame.width as usize, out.width as usize, out.height as usize);
-    out.index = frame.index;
-    for y in 0..oh {
-        let (r0, r1) = (&frame.data[2 * y * w * 3..(2 * y + 1) * w * 3], &frame.data[(2 * y + 1) * w * 3..(2 * y + 2) * w * 3]);
-        let row = &mut out.data[y * ow * 3..(y + 1) * ow * 3];
-        for x in 0..ow {
-            for c in 0..3 {
-                let i = 6 * x + c;
-                let sum = u16::from(r0[i]) + u16::from(r0[i + 3]) + u16::from(r1[i]) + u16::from(r1[i + 3]);
-                row[3 * x + c] = ((sum + 2) / 4) as u8;
-            }
-        }
-    }
-}
 
 /// The plot's and the overlay's colours (RGB).
 const TRAJECTORY_RGB: [u8; 3] = [40, 120, 255];
@@ -65,9 +52,33 @@ pub fn write_outputs(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &mut O
     }
     plot(&staging, req, inputs, seen, found, &path_xy)?;
     timer.add("outputs", t);
-    let mut staged = Staged { staging, annotated: false, note: None };
+    let mcap_path = staging.path(RUN_MCAP);
+    let mut staged = Staged { staging, annotated: false, note: None, recording: None };
+    // run.mcap: its pictures from the annotated video's pass over the frames where there is one
+    // (no third decode), else from a decode of its own.
+    let data = req.record_mcap.then(|| record_data(req, seen, found, routed));
+    let scene_image = req.dreamed.as_ref().map(|d| d.scene_image.clone());
+    let run = data.as_ref().map(|d| RunRecord { video: req.video, camera: &inputs.camera, scene_image: scene_image.as_deref(), frames: &d.frames, plan: &d.plan, start_unix_ns: d.start_unix_ns });
+    let record_err = |e: crate::record::RecordError| PipelineError::Report(ReportError::Io { path: mcap_path.clone(), message: e.to_string() });
+    let mut recorder = match &run {
+        Some(run) => {
+            let t = timer.start();
+            let rec = Recorder::create(&mcap_path, run).map_err(record_err)?;
+            timer.add("mcap", t);
+            Some(rec)
+        }
+        None => None,
+    };
     if req.annotate_video {
-        annotate(req, inputs, seen, found, &mut staged, timer)?;
+        annotate(req, inputs, seen, found, &mut staged, recorder.as_mut(), timer)?;
+    }
+    if let Some(mut rec) = recorder {
+        let t = timer.start();
+        if !staged.annotated {
+            rec.images_from_video().map_err(record_err)?;
+        }
+        staged.recording = Some(rec.finish().map_err(record_err)?);
+        timer.add("mcap", t);
     }
     Ok(staged)
 }
@@ -118,7 +129,9 @@ fn plot(staging: &Staging, req: &ExtractRequest<'_>, inputs: &Inputs, seen: &Obs
 
 /// `annotated.mp4`: a second pass over the video with the box, the trajectory so far and the
 /// robot's position drawn on every frame.
-fn annotate(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: &Located, staged: &mut Staged, timer: &mut Timer) -> Result<(), PipelineError> {
+/// With a `recorder`, each clean frame is also shrunk here and handed to a thread that encodes
+/// and writes it into run.mcap.
+fn annotate(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, found: &Located, staged: &mut Staged, recorder: Option<&mut Recorder<'_>>, timer: &mut Timer) -> Result<(), PipelineError> {
     let t = timer.start();
     if !video::ffmpeg_available() {
         staged.note = Some("annotated.mp4 not written: ffmpeg is not installed (apt-get install ffmpeg)");
@@ -137,43 +150,75 @@ fn annotate(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, foun
     let mut small = video::Frame { index: 0, width: ow, height: oh, data: vec![0; ow as usize * oh as usize * 3] };
     timer.add("annotate_encode", t);
     let mut reader = video::Prefetch::new(video::open(req.video)?, 2);
-    for k in 0.. {
-        if req.cancel.is_cancelled() {
-            return Err(PipelineError::Cancelled);
+    let k_record = recorder.as_ref().map(|r| r.shrink_factor());
+    // A few pictures (0.7 MB each at 640 px) may wait for the encoder.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Option<image::RgbImage>>(4);
+    std::thread::scope(|scope| -> Result<(), PipelineError> {
+        let worker = recorder.map(|rec| {
+            scope.spawn(move || -> Result<(), crate::record::RecordError> {
+                for picture in rx {
+                    rec.image(picture)?;
+                }
+                Ok(())
+            })
+        });
+        let mut frames = || -> Result<(), PipelineError> {
+            for k in 0.. {
+                if req.cancel.is_cancelled() {
+                    return Err(PipelineError::Cancelled);
+                }
+                // The video is decoded a second time here rather than kept from pass 1 (that
+                // would hold every frame in memory); the decode is timed on its own.
+                let t = timer.start();
+                let Some(frame) = reader.next() else { break };
+                let mut frame = frame?;
+                timer.add("annotate_decode", t);
+                if k >= n {
+                    break;
+                }
+                if let Some(kr) = k_record {
+                    // The clean frame, before the drawing; a send fails only when the recording
+                    // thread has stopped on an error, which its join below reports.
+                    let t = timer.start();
+                    let _ = tx.send(Recorder::picture(kr, &frame));
+                    timer.add("mcap", t);
+                }
+                let t = timer.start();
+                let mut c = Canvas { width: frame.width, height: frame.height, data: &mut frame.data };
+                if let Some(o) = found.observations.get(k)
+                    && let Some(b) = o.bbox
+                {
+                    let col = if o.source == BoxSource::Detected { [40, 220, 60] } else { [250, 220, 0] };
+                    c.rect(b.u_min_px, b.v_min_px, b.u_max_px, b.v_max_px, 2.0, col);
+                }
+                let so_far: Vec<(f64, f64)> = traj_xy[..=k].iter().filter_map(|&(x, y)| pixel_in_frame(&inputs.camera, &seen.poses[k], x, y)).collect();
+                c.polyline(&so_far, 3.0, [40, 120, 255]);
+                if let Some((u, v)) = pixel_in_frame(&inputs.camera, &seen.poses[k], traj_xy[k].0, traj_xy[k].1) {
+                    c.disc(u, v, 6.0, [230, 30, 30]);
+                }
+                timer.add("annotate_draw", t);
+                let t = timer.start();
+                if half {
+                    video::halve(&frame, &mut small);
+                    writer.write(&small)?;
+                } else {
+                    writer.write(&frame)?;
+                }
+                timer.add("annotate_encode", t);
+                (req.progress)("annotated video", k as u64 + 1, n as u64);
+            }
+            Ok(())
+        };
+        let frames = frames();
+        drop(tx);
+        let recorded = worker.map(|w| w.join());
+        frames?;
+        match recorded {
+            Some(Ok(Err(e))) => Err(PipelineError::Report(ReportError::Io { path: staged.staging.path(RUN_MCAP), message: e.to_string() })),
+            Some(Err(_)) => Err(PipelineError::Report(ReportError::Io { path: staged.staging.path(RUN_MCAP), message: "the recording thread panicked".into() })),
+            _ => Ok(()),
         }
-        // The video is decoded a second time here rather than kept from pass 1 (that
-        // would hold every frame in memory); the decode is timed on its own.
-        let t = timer.start();
-        let Some(frame) = reader.next() else { break };
-        let mut frame = frame?;
-        timer.add("annotate_decode", t);
-        if k >= n {
-            break;
-        }
-        let t = timer.start();
-        let mut c = Canvas { width: frame.width, height: frame.height, data: &mut frame.data };
-        if let Some(o) = found.observations.get(k)
-            && let Some(b) = o.bbox
-        {
-            let col = if o.source == BoxSource::Detected { [40, 220, 60] } else { [250, 220, 0] };
-            c.rect(b.u_min_px, b.v_min_px, b.u_max_px, b.v_max_px, 2.0, col);
-        }
-        let so_far: Vec<(f64, f64)> = traj_xy[..=k].iter().filter_map(|&(x, y)| pixel_in_frame(&inputs.camera, &seen.poses[k], x, y)).collect();
-        c.polyline(&so_far, 3.0, [40, 120, 255]);
-        if let Some((u, v)) = pixel_in_frame(&inputs.camera, &seen.poses[k], traj_xy[k].0, traj_xy[k].1) {
-            c.disc(u, v, 6.0, [230, 30, 30]);
-        }
-        timer.add("annotate_draw", t);
-        let t = timer.start();
-        if half {
-            halve(&frame, &mut small);
-            writer.write(&small)?;
-        } else {
-            writer.write(&frame)?;
-        }
-        timer.add("annotate_encode", t);
-        (req.progress)("annotated video", k as u64 + 1, n as u64);
-    }
+    })?;
     let t = timer.start();
     writer.finish()?;
     timer.add("annotate_encode", t);

@@ -175,6 +175,12 @@ fn shrink(frame: &crate::video::Frame, k: u32) -> Option<image::RgbImage> {
         return None;
     }
     let mut out = vec![0u8; ow * oh * 3];
+    if k == 2 {
+        // Cosmos's 1280-px frames: the common case, without the general loop's overhead.
+        let mut half = crate::video::Frame { index: frame.index, width: ow as u32, height: oh as u32, data: out };
+        crate::video::halve(frame, &mut half);
+        return image::RgbImage::from_raw(half.width, half.height, half.data);
+    }
     let mut sums = vec![0u32; ow * 3];
     let half = (k * k / 2) as u32;
     for oy in 0..oh {
@@ -197,75 +203,94 @@ fn shrink(frame: &crate::video::Frame, k: u32) -> Option<image::RgbImage> {
 }
 
 fn jpeg(img: &image::RgbImage) -> Result<Vec<u8>, String> {
-    let mut out = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, JPEG_QUALITY)
-        .encode(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
-        .map_err(|e| e.to_string())?;
+    let (w, h) = (u16::try_from(img.width()), u16::try_from(img.height()));
+    let (Ok(w), Ok(h)) = (w, h) else { return Err(format!("{}x{} px is too large for a JPEG", img.width(), img.height())) };
+    let mut out = Vec::with_capacity(img.as_raw().len() / 8);
+    jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY).encode(img.as_raw(), w, h, jpeg_encoder::ColorType::Rgb).map_err(|e| e.to_string())?;
     Ok(out)
 }
 
-/// Writes `run.mcap` at `path` (see the module doc). Over 120 lines: one pass that writes each
-/// channel in turn from the same per-frame records; split when it next grows.
-pub fn write_run(path: &Path, run: &RunRecord<'_>) -> Result<Recorded, RecordError> {
-    let io = |e: std::io::Error| RecordError::Io { path: path.to_path_buf(), message: e.to_string() };
-    let file = std::fs::File::create(path).map_err(io)?;
-    let w = mcap::WriteOptions::new().compression(None).profile("ros2").create(BufWriter::new(file)).map_err(|e| RecordError::Io { path: path.to_path_buf(), message: e.to_string() })?;
-    let mut out = Out { w, path: path.to_path_buf(), channels: BTreeMap::new(), sequence: 0, messages: 0 };
-    let topics: [(&'static str, &str); 7] = [
-        ("/dreamtonav/scene/compressed", "sensor_msgs/msg/CompressedImage"),
-        ("/dreamtonav/dream/compressed", "sensor_msgs/msg/CompressedImage"),
-        ("/dreamtonav/camera_info", "sensor_msgs/msg/CameraInfo"),
-        ("/tf", "tf2_msgs/msg/TFMessage"),
-        ("/dreamtonav/robot/measured", "geometry_msgs/msg/PointStamped"),
-        ("/dreamtonav/trajectory", "nav_msgs/msg/Path"),
-        ("/dreamtonav/plan", "nav_msgs/msg/Path"),
-    ];
-    for (topic, ty) in topics {
-        out.ros2(topic, ty)?;
-    }
-    let annotations_schema = json!({"type": "object", "title": "foxglove.ImageAnnotations", "properties": {"circles": {"type": "array"}, "points": {"type": "array"}, "texts": {"type": "array"}}});
-    out.channel("/dreamtonav/detections", "foxglove.ImageAnnotations", "jsonschema", &annotations_schema.to_string(), "json")?;
-    let t0 = run.start_unix_ns;
-    let at = |t_s: f64| t0.saturating_add((t_s.max(0.0) * 1e9).round() as u64);
+/// A `run.mcap` being written: [`Recorder::create`] (the channels, the scene photo),
+/// [`Recorder::image`] for each frame's picture in order, then [`Recorder::finish`] (the poses,
+/// measurements, trajectory and plan). [`write_run`] does all three, decoding the video itself;
+/// the extraction's annotated-video pass hands over the frames it decodes anyway instead
+/// ([`crate::pipeline`]), so the video is not decoded a third time.
+pub struct Recorder<'a> {
+    out: Out,
+    run: &'a RunRecord<'a>,
+    /// The whole factor frames are shrunk by.
+    k: u32,
+    /// Frames handed to [`Self::image`] so far.
+    next: usize,
+}
 
-    if let Some(scene) = run.scene_image {
-        let bytes = std::fs::read(scene).map_err(|e| RecordError::Io { path: scene.to_path_buf(), message: e.to_string() })?;
-        let format = if bytes.starts_with(&[0x89, b'P', b'N', b'G']) { "png" } else { "jpeg" };
-        let msg = CompressedImage { header: header(t0, CAMERA_FRAME), format: format.into(), data: bytes };
-        out.write("/dreamtonav/scene/compressed", t0, &ros2::encode(&msg)?)?;
+impl<'a> Recorder<'a> {
+    /// Opens `path` and writes the channels and the scene photo.
+    pub fn create(path: &Path, run: &'a RunRecord<'a>) -> Result<Self, RecordError> {
+        let file = std::fs::File::create(path).map_err(|e| RecordError::Io { path: path.to_path_buf(), message: e.to_string() })?;
+        let w = mcap::WriteOptions::new().compression(None).profile("ros2").create(BufWriter::new(file)).map_err(|e| RecordError::Io { path: path.to_path_buf(), message: e.to_string() })?;
+        let mut out = Out { w, path: path.to_path_buf(), channels: BTreeMap::new(), sequence: 0, messages: 0 };
+        let topics: [(&'static str, &str); 7] = [
+            ("/dreamtonav/scene/compressed", "sensor_msgs/msg/CompressedImage"),
+            ("/dreamtonav/dream/compressed", "sensor_msgs/msg/CompressedImage"),
+            ("/dreamtonav/camera_info", "sensor_msgs/msg/CameraInfo"),
+            ("/tf", "tf2_msgs/msg/TFMessage"),
+            ("/dreamtonav/robot/measured", "geometry_msgs/msg/PointStamped"),
+            ("/dreamtonav/trajectory", "nav_msgs/msg/Path"),
+            ("/dreamtonav/plan", "nav_msgs/msg/Path"),
+        ];
+        for (topic, ty) in topics {
+            out.ros2(topic, ty)?;
+        }
+        let annotations_schema = json!({"type": "object", "title": "foxglove.ImageAnnotations", "properties": {"circles": {"type": "array"}, "points": {"type": "array"}, "texts": {"type": "array"}}});
+        out.channel("/dreamtonav/detections", "foxglove.ImageAnnotations", "jsonschema", &annotations_schema.to_string(), "json")?;
+        let t0 = run.start_unix_ns;
+        if let Some(scene) = run.scene_image {
+            let bytes = std::fs::read(scene).map_err(|e| RecordError::Io { path: scene.to_path_buf(), message: e.to_string() })?;
+            let format = if bytes.starts_with(&[0x89, b'P', b'N', b'G']) { "png" } else { "jpeg" };
+            let msg = CompressedImage { header: header(t0, CAMERA_FRAME), format: format.into(), data: bytes };
+            out.write("/dreamtonav/scene/compressed", t0, &ros2::encode(&msg)?)?;
+        }
+        // Frames are shrunk by the smallest whole factor that makes them at most
+        // MAX_IMAGE_WIDTH_PX wide (k × k means: exact, and fast, where a general resampler costs
+        // more than the JPEG encoding).
+        let k = run.camera.width_px.div_ceil(MAX_IMAGE_WIDTH_PX).max(1);
+        Ok(Self { out, run, k, next: 0 })
     }
-    // The frames' images, shrunk by the smallest whole factor that makes them at most
-    // MAX_IMAGE_WIDTH_PX wide (k × k means: exact, and fast, where a general resampler costs
-    // more than the JPEG encoding).
-    let (w, h) = (run.camera.width_px, run.camera.height_px);
-    let k = w.div_ceil(MAX_IMAGE_WIDTH_PX).max(1);
-    let scale = 1.0 / f64::from(k);
-    let (sw, sh) = ((w / k).max(1), (h / k).max(1));
-    let c = run.camera;
-    let (fx, fy, cx, cy) = (c.fx * scale, c.fy * scale, c.cx * scale, c.cy * scale);
-    let info = |ns: u64| CameraInfo {
-        header: header(ns, CAMERA_FRAME),
-        height: sh,
-        width: sw,
-        distortion_model: "plumb_bob".into(),
-        d: vec![0.0; 5],
-        k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
-        r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
-        binning_x: 0,
-        binning_y: 0,
-        roi: RegionOfInterest::default(),
-    };
-    let reader = crate::video::open(run.video).map_err(|e| RecordError::Io { path: run.video.to_path_buf(), message: e.to_string() })?;
-    for (i, frame) in reader.enumerate() {
-        let frame = frame.map_err(|e| RecordError::Io { path: run.video.to_path_buf(), message: e.to_string() })?;
-        let Some(rec) = run.frames.get(i) else { break };
-        let ns = at(rec.t_s);
-        let Some(img) = (if k > 1 { shrink(&frame, k) } else { image::RgbImage::from_raw(frame.width, frame.height, frame.data) }) else { continue };
-        let data = jpeg(&img).map_err(|e| RecordError::Io { path: run.video.to_path_buf(), message: format!("frame {i}: {e}") })?;
-        out.write("/dreamtonav/dream/compressed", ns, &ros2::encode(&CompressedImage { header: header(ns, CAMERA_FRAME), format: "jpeg".into(), data })?)?;
-        out.write("/dreamtonav/camera_info", ns, &ros2::encode(&info(ns))?)?;
+
+    /// The frames still wanted (the run's frame records not yet given a picture).
+    pub fn frames_wanted(&self) -> usize {
+        self.run.frames.len().saturating_sub(self.next)
+    }
+
+    /// The picture to store for a decoded frame: `frame` shrunk (see [`Self::create`]);
+    /// `None` where it is too small or short. Needs no `&mut`: run it on any thread.
+    pub fn picture(k: u32, frame: &crate::video::Frame) -> Option<image::RgbImage> {
+        if k > 1 {
+            shrink(frame, k)
+        } else {
+            image::RgbImage::from_raw(frame.width, frame.height, frame.data.clone())
+        }
+    }
+
+    /// The shrink factor for [`Self::picture`].
+    pub fn shrink_factor(&self) -> u32 {
+        self.k
+    }
+
+    /// The next frame's picture (from [`Self::picture`]; `None`: none stored for it), with its
+    /// camera info and the robot's box.
+    pub fn image(&mut self, picture: Option<image::RgbImage>) -> Result<(), RecordError> {
+        let i = self.next;
+        self.next += 1;
+        let (Some(rec), Some(img)) = (self.run.frames.get(i), picture) else { return Ok(()) };
+        let ns = self.at(rec.t_s);
+        let data = jpeg(&img).map_err(|e| RecordError::Io { path: self.run.video.to_path_buf(), message: format!("frame {i}: {e}") })?;
+        self.out.write("/dreamtonav/dream/compressed", ns, &ros2::encode(&CompressedImage { header: header(ns, CAMERA_FRAME), format: "jpeg".into(), data })?)?;
+        let info = self.camera_info(ns);
+        self.out.write("/dreamtonav/camera_info", ns, &ros2::encode(&info)?)?;
         if let Some(b) = rec.bbox_px {
+            let scale = 1.0 / f64::from(self.k);
             let p = |u: f64, v: f64| json!({"x": u * scale, "y": v * scale});
             let ann = json!({"circles": [], "texts": [], "points": [{
                 "timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000},
@@ -275,28 +300,96 @@ pub fn write_run(path: &Path, run: &RunRecord<'_>) -> Result<Recorded, RecordErr
                 "outline_colors": [], "fill_color": {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.0},
                 "thickness": 2.0
             }]});
-            out.write("/dreamtonav/detections", ns, ann.to_string().as_bytes())?;
+            self.out.write("/dreamtonav/detections", ns, ann.to_string().as_bytes())?;
+        }
+        Ok(())
+    }
+
+    fn at(&self, t_s: f64) -> u64 {
+        self.run.start_unix_ns.saturating_add((t_s.max(0.0) * 1e9).round() as u64)
+    }
+
+    fn camera_info(&self, ns: u64) -> CameraInfo {
+        let c = self.run.camera;
+        let scale = 1.0 / f64::from(self.k);
+        let (fx, fy, cx, cy) = (c.fx * scale, c.fy * scale, c.cx * scale, c.cy * scale);
+        CameraInfo {
+            header: header(ns, CAMERA_FRAME),
+            height: (c.height_px / self.k).max(1),
+            width: (c.width_px / self.k).max(1),
+            distortion_model: "plumb_bob".into(),
+            d: vec![0.0; 5],
+            k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+            r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+            binning_x: 0,
+            binning_y: 0,
+            roi: RegionOfInterest::default(),
         }
     }
-    for rec in run.frames {
-        let ns = at(rec.t_s);
-        let plan_from_camera = rec.camera_from_plan.inverse();
-        let (x, y, yaw) = rec.robot;
-        let plan_from_robot = Isometry3::new(nalgebra::Vector3::new(x, y, 0.0), nalgebra::Vector3::new(0.0, 0.0, yaw));
-        let tf = TfMessage { transforms: vec![transform(&plan_from_camera, ns, PLAN_FRAME, CAMERA_FRAME), transform(&plan_from_robot, ns, PLAN_FRAME, ROBOT_FRAME)] };
-        out.write("/tf", ns, &ros2::encode(&tf)?)?;
-        if let Some((mx, my)) = rec.measured_xy_m {
-            out.write("/dreamtonav/robot/measured", ns, &ros2::encode(&PointStamped { header: header(ns, PLAN_FRAME), point: Point { x: mx, y: my, z: 0.0 } })?)?;
+
+    /// Writes the poses, measurements, trajectory and plan, and closes the file.
+    pub fn finish(mut self) -> Result<Recorded, RecordError> {
+        let run = self.run;
+        for rec in run.frames {
+            let ns = self.at(rec.t_s);
+            let plan_from_camera = rec.camera_from_plan.inverse();
+            let (x, y, yaw) = rec.robot;
+            let plan_from_robot = Isometry3::new(nalgebra::Vector3::new(x, y, 0.0), nalgebra::Vector3::new(0.0, 0.0, yaw));
+            let tf = TfMessage { transforms: vec![transform(&plan_from_camera, ns, PLAN_FRAME, CAMERA_FRAME), transform(&plan_from_robot, ns, PLAN_FRAME, ROBOT_FRAME)] };
+            self.out.write("/tf", ns, &ros2::encode(&tf)?)?;
+            if let Some((mx, my)) = rec.measured_xy_m {
+                self.out.write("/dreamtonav/robot/measured", ns, &ros2::encode(&PointStamped { header: header(ns, PLAN_FRAME), point: Point { x: mx, y: my, z: 0.0 } })?)?;
+            }
         }
+        let end = run.frames.last().map_or(run.start_unix_ns, |f| self.at(f.t_s));
+        let smoothed: Vec<(f64, f64, f64)> = run.frames.iter().map(|f| f.robot).collect();
+        self.out.write("/dreamtonav/trajectory", end, &ros2::encode(&path_msg(&smoothed, end))?)?;
+        self.out.write("/dreamtonav/plan", end, &ros2::encode(&path_msg(run.plan, end))?)?;
+        let Out { mut w, path, channels, messages, .. } = self.out;
+        w.finish().map_err(|e| RecordError::Io { path: path.clone(), message: e.to_string() })?;
+        drop(w);
+        let bytes = std::fs::metadata(&path).map_err(|e| RecordError::Io { path: path.clone(), message: e.to_string() })?.len();
+        Ok(Recorded { path, bytes, messages, topics: channels.keys().map(|t| t.to_string()).collect() })
     }
-    let end = run.frames.last().map_or(t0, |f| at(f.t_s));
-    let smoothed: Vec<(f64, f64, f64)> = run.frames.iter().map(|f| f.robot).collect();
-    out.write("/dreamtonav/trajectory", end, &ros2::encode(&path_msg(&smoothed, end))?)?;
-    out.write("/dreamtonav/plan", end, &ros2::encode(&path_msg(run.plan, end))?)?;
-    out.w.finish().map_err(|e| RecordError::Io { path: path.to_path_buf(), message: e.to_string() })?;
-    drop(out.w);
-    let bytes = std::fs::metadata(path).map_err(io)?.len();
-    Ok(Recorded { path: path.to_path_buf(), bytes, messages: out.messages, topics: out.channels.keys().map(|t| t.to_string()).collect() })
+}
+
+impl Recorder<'_> {
+    /// Decodes the video for the pictures still wanted: the decoding and shrinking on a thread
+    /// of their own, a frame or two ahead of the JPEG encoding and writing here.
+    pub fn images_from_video(&mut self) -> Result<(), RecordError> {
+        let video = self.run.video;
+        let mut reader = crate::video::open(video).map_err(|e| RecordError::Io { path: video.to_path_buf(), message: e.to_string() })?;
+        for _ in 0..self.next {
+            if reader.next().is_none() {
+                return Ok(());
+            }
+        }
+        let (k, wanted) = (self.k, self.frames_wanted());
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Option<image::RgbImage>, String>>(2);
+        std::thread::scope(|scope| -> Result<(), RecordError> {
+            scope.spawn(move || {
+                for frame in reader.take(wanted) {
+                    let item = frame.map_err(|e| e.to_string()).map(|f| Recorder::picture(k, &f));
+                    let failed = item.is_err();
+                    if tx.send(item).is_err() || failed {
+                        break;
+                    }
+                }
+            });
+            for item in rx {
+                self.image(item.map_err(|message| RecordError::Io { path: video.to_path_buf(), message })?)?;
+            }
+            Ok(())
+        })
+    }
+}
+
+/// Writes `run.mcap` at `path` (see the module doc), decoding the video for its pictures.
+pub fn write_run(path: &Path, run: &RunRecord<'_>) -> Result<Recorded, RecordError> {
+    let mut rec = Recorder::create(path, run)?;
+    rec.images_from_video()?;
+    rec.finish()
 }
 
 #[cfg(test)]
@@ -314,6 +407,12 @@ mod tests {
         assert_eq!(img.get_pixel(0, 0).0, [30, 100, 252]);
         assert_eq!(img.get_pixel(1, 0).0, [50, 100, 250]);
         assert!(shrink(&crate::video::Frame { index: 0, width: 1, height: 1, data: vec![0; 3] }, 2).is_none());
+        // k = 3 (the general loop): the same block means.
+        let frame3 = crate::video::Frame { index: 0, width: 7, height: 4, data: (0..7 * 4).flat_map(|i| [i as u8, 7, 200]).collect() };
+        let img3 = shrink(&frame3, 3).unwrap();
+        assert_eq!(img3.dimensions(), (2, 1));
+        // Block (0,0): pixels 0, 1, 2, 7, 8, 9, 14, 15, 16 → mean 8.
+        assert_eq!(img3.get_pixel(0, 0).0, [8, 7, 200]);
         assert!(shrink(&crate::video::Frame { index: 0, width: 4, height: 4, data: vec![0; 3] }, 2).is_none(), "short data");
     }
 }

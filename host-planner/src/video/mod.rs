@@ -132,6 +132,24 @@ impl Iterator for VideoReader {
     }
 }
 
+/// `out` = the 2×2 means of `frame`: `out` is `frame.width / 2` × `frame.height / 2` (a last odd
+/// column or row of `frame` is left out). Used where a frame is stored or encoded at half size.
+pub fn halve(frame: &Frame, out: &mut Frame) {
+    let (w, ow, oh) = (frame.width as usize, out.width as usize, out.height as usize);
+    out.index = frame.index;
+    for y in 0..oh {
+        let (r0, r1) = (&frame.data[2 * y * w * 3..(2 * y + 1) * w * 3], &frame.data[(2 * y + 1) * w * 3..(2 * y + 2) * w * 3]);
+        let row = &mut out.data[y * ow * 3..(y + 1) * ow * 3];
+        for x in 0..ow {
+            for c in 0..3 {
+                let i = 6 * x + c;
+                let sum = u16::from(r0[i]) + u16::from(r0[i + 3]) + u16::from(r1[i]) + u16::from(r1[i + 3]);
+                row[3 * x + c] = ((sum + 2) / 4) as u8;
+            }
+        }
+    }
+}
+
 /// Frames read ahead on a thread of their own, at most `depth` of them waiting: the decoder
 /// (ffmpeg's process, or the image decoder) works on the next frames while the caller processes
 /// this one, instead of waiting for the caller to read (a pipe holds 64 KiB, a frame 2.7 MB).
