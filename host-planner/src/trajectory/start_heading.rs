@@ -7,7 +7,7 @@
 //! [`StartHeading`] (rad, counter-clockwise from plan +x) with its σ and both ingredients.
 //!
 //! * **Motion.** The rest position is the mean of the leading frames slower than the heading's
-//!   minimum speed (frame 0 alone if the robot moves at once). In the frame of the chord from it to
+//!   minimum speed (the first [`MOVING_PIN_FRAMES`] if the robot moves at once). In the frame of the chord from it to
 //!   the first point `chord_m` away, the track up to `chord_m` is fitted with `y = a x + b x²`
 //!   (through the rest position): the initial tangent is the chord's direction plus `atan(a)`. A
 //!   chord alone is biased by the path's curvature (half the heading change along it — 0.1–0.2
@@ -51,14 +51,24 @@ pub struct StartHeading {
     pub still_frames: usize,
 }
 
+/// The frames whose mean position pins the motion's curve when the robot moves from frame 0.
+/// Five: on the 34 unseen-style scenes the motion's error against the dream's truth fell from
+/// median 0.158 to 0.077 rad (three: 0.104), on the paper's quadruped course from 0.164 to 0.076
+/// (the track's frame 0 sits 1.4 cm off the next frames'); over the first five frames a robot
+/// starting from rest moves 2–4 cm.
+pub const MOVING_PIN_FRAMES: usize = 5;
+
 /// Estimates the start heading (see the module doc); `fit_yaw[k]` is frame `k`'s fitted yaw and
 /// σ; `near_m` how far from its rest position the robot's frames still count for the fit.
 pub fn estimate(points: &[TrajectoryPoint], fit_yaw: &[Option<(f64, f64)>], min_speed_m_s: f64, chord_m: f64, near_m: f64) -> Option<StartHeading> {
     let first = points.first()?;
     let still = points.iter().take_while(|p| p.vx_m_s.hypot(p.vy_m_s) < min_speed_m_s).count();
-    let rest_n = still.max(1);
-    let rest = points[..rest_n].iter().fold((0.0, 0.0), |a, p| (a.0 + p.x_m / rest_n as f64, a.1 + p.y_m / rest_n as f64));
-    let motion = motion_direction(points, rest, still, chord_m, first.sigma_m);
+    let mean = |n: usize| points[..n].iter().fold((0.0, 0.0), |a, p| (a.0 + p.x_m / n as f64, a.1 + p.y_m / n as f64));
+    let rest = mean(still.max(1));
+    // A robot that moves at once: the curve is pinned to the mean of its first frames, not to
+    // frame 0 alone, whose one position error would tilt the fitted tangent.
+    let pin = if still == 0 { mean(MOVING_PIN_FRAMES.min(points.len())) } else { rest };
+    let motion = motion_direction(points, pin, still, chord_m, first.sigma_m);
     let near = points.iter().take_while(|p| (p.x_m - rest.0).hypot(p.y_m - rest.1) < near_m).count().max(still).max(1);
     let fit = fit_direction(&fit_yaw[..near.min(fit_yaw.len())], motion.map(|m| m.0));
     let (yaw_rad, sigma_rad) = match (motion, fit) {
@@ -188,6 +198,16 @@ mod tests {
         let h = estimate(&standing[..50], &fit, 0.04, 0.3, 0.05).unwrap();
         assert!(h.motion.is_none());
         assert!((h.yaw_rad - wrap_angle(0.5 - std::f64::consts::PI)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn one_wrong_first_position_does_not_tilt_a_robot_that_moves_at_once() {
+        // Straight along +x from frame 0; frame 0's position 1.5 cm to the side (a tracker's
+        // first frame). Pinned to frame 0 alone the curve's tangent turned by 0.12 rad.
+        let mut pts = track(0, 0.0, 0.0);
+        pts[0].y_m += 0.015;
+        let h = estimate(&pts, &[], 0.04, 0.5, 0.05).unwrap();
+        assert!(h.yaw_rad.abs() < 0.03, "start heading {}", h.yaw_rad);
     }
 
     #[test]
