@@ -109,12 +109,13 @@ fn unseen_clips_give_a_trajectory_within_bounds() {
         return;
     }
     // (clip, ATE bound, final bound, start-yaw bound), m and rad: 1.5x what was measured on
-    // 24 Dec 2026 (ATE 0.070 / 0.033 / 0.061 m, final 0.050 / 0.037 / 0.067 m, start yaw
-    // 0.37 / 0.20 / 0.13 rad).
+    // 24 Dec 2026 (ATE 0.070 / 0.033 / 0.061 m, final 0.050 / 0.037 / 0.067 m); the start yaw
+    // about 1.5x the 25 Dec figures (0.158 / 0.131 / 0.017 rad, with the motion's curve pinned to
+    // the first 5 frames' mean; 0.37 / 0.20 / 0.13 before), at least 0.1 rad.
     let cases = [
-        ("husky-occluded-tiles", 0.105, 0.075, 0.55),
-        ("a1-orbit-grass", 0.05, 0.056, 0.30),
-        ("laikago-dolly-concrete-lowbr", 0.09, 0.10, 0.19),
+        ("husky-occluded-tiles", 0.105, 0.075, 0.25),
+        ("a1-orbit-grass", 0.05, 0.056, 0.20),
+        ("laikago-dolly-concrete-lowbr", 0.09, 0.10, 0.10),
     ];
     let mut failures = Vec::new();
     println!("{:<30} {:>8} {:>8} {:>10} {:>6}  dream check", "clip", "ATE", "final", "yaw0 err", "crops");

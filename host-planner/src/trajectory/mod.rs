@@ -21,9 +21,8 @@
 //!
 //! The start heading ([`start_heading`]) combines the direction of the first
 //! [`TrajectoryConfig::start_chord_m`] of motion with the first pass's fitted yaw over the
-//! frames where the robot is still within [`TrajectoryConfig::start_near_m`] of its start; it is
-//! the heading of the frames where it stands, their heading prior in the second pass, and
-//! [`Trajectory::start_heading`] (the plan's start yaw).
+//! frames where the robot still stands; it is the heading of those frames, their heading prior in
+//! the second pass, and [`Trajectory::start_heading`] (the plan's start yaw).
 
 // `!(x > limit)` is deliberate: it rejects NaN along with the out-of-range values.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -122,9 +121,6 @@ pub struct TrajectoryConfig {
     pub edge_sigma_factors: Option<[f64; 4]>,
     /// How far the first motion is followed for the start heading, m.
     pub start_chord_m: f64,
-    /// How far from its rest position the robot's frames give the start heading their fitted
-    /// yaw, m (the first steps, before it can have turned much; frame 0 always).
-    pub start_near_m: f64,
 }
 
 impl Default for TrajectoryConfig {
@@ -144,7 +140,6 @@ impl Default for TrajectoryConfig {
             heading_prior_sigma_rad: Some(0.35),
             edge_sigma_factors: None,
             start_chord_m: 0.5,
-            start_near_m: 0.05,
         }
     }
 }
@@ -492,7 +487,7 @@ pub fn extract_trajectory(
     let own = heading(&mut points, 0.0);
     let fit_yaw: Vec<Option<(f64, f64)>> = meas.iter().map(|m| m.as_ref().and_then(|m| m.yaw)).collect();
     let start = |points: &mut [TrajectoryPoint]| {
-        let h = start_heading::estimate(points, &fit_yaw, cfg.heading_min_speed_m_s, cfg.start_chord_m, cfg.start_near_m);
+        let h = start_heading::estimate(points, &fit_yaw, cfg.heading_min_speed_m_s, cfg.start_chord_m);
         if let Some(h) = h {
             for p in points.iter_mut().take(h.still_frames.max(1)) {
                 p.yaw_rad = h.yaw_rad;

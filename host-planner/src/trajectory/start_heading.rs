@@ -1,6 +1,6 @@
 //! The robot's heading at the start of the clip, where a plan begins: the direction of its first
-//! stretch of motion and the box fit's yaw over the frames where it is still at its start, each
-//! weighted by its uncertainty.
+//! stretch of motion and the box fit's yaw over the frames where it still stands, each weighted
+//! by its uncertainty.
 //!
 //! In: the smoothed track ([`TrajectoryPoint`]s, plan frame, m, m/s) and, per frame, the ground
 //! fit's yaw and σ where the fit observed it (first pass, no heading prior; rad). Out: a
@@ -12,26 +12,15 @@
 //!   (through the rest position): the initial tangent is the chord's direction plus `atan(a)`. A
 //!   chord alone is biased by the path's curvature (half the heading change along it — 0.1–0.2
 //!   rad on a gentle curve over 0.3 m); the quadratic removes that to first order. σ from the
-//!   fit's normal equations with the track's position σ, floored at [`SIGMA_FLOOR_RAD`].
-//! * **Fit.** Over the frames where the robot is still within `near_m` of its rest position —
-//!   the still frames and the first steps of a robot that moves at once (frame 0 at least: the
-//!   photo) — before it can have turned much. The body box is symmetric: its yaw is known up to
-//!   a half turn, so each frame's yaw is taken to the half turn nearest the motion's direction,
-//!   then averaged with weights 1/σ²; σ is the larger of the average's own and the spread of the
-//!   frames (a static view repeats the same bias in every frame, so frames are not
-//!   independent), floored at [`SIGMA_FLOOR_RAD`].
+//!   fit's normal equations with the track's position σ, floored at 0.02 rad.
+//! * **Fit.** The body box is symmetric: its yaw is known up to a half turn, so each still frame's
+//!   yaw is taken to the half turn nearest the motion's direction, then averaged with weights
+//!   1/σ²; σ is the larger of the average's own and the spread of the frames (a static view
+//!   repeats the same bias in every frame, so frames are not independent), floored at 0.05 rad.
 //! * **Together.** The inverse-variance mean of the two; either alone where the other is missing
 //!   (a robot that never moves: the fit's, ambiguous by a half turn).
 
 use nalgebra::{Matrix2, Vector2};
-
-/// The least σ either ingredient is given, rad. The same for both: on the 36 unseen-style
-/// scenes (host-planner/eval/unseen-scenes) the motion's and the fit's errors against the
-/// dream's truth were of the same size (median 0.10–0.11 rad each) and largely independent
-/// (their even mean: median 0.065), while the motion's σ from its normal equations (with the
-/// track's σ as if its errors were white) came out near 0.02 — the track's errors at the start
-/// are correlated, so that σ was too sure of itself and the fit got no weight.
-pub const SIGMA_FLOOR_RAD: f64 = 0.05;
 
 use super::TrajectoryPoint;
 use crate::geometry::ground_pose::wrap_angle;
@@ -54,23 +43,21 @@ pub struct StartHeading {
 /// The frames whose mean position pins the motion's curve when the robot moves from frame 0.
 /// Five: on the 34 unseen-style scenes the motion's error against the dream's truth fell from
 /// median 0.158 to 0.077 rad (three: 0.104), on the paper's quadruped course from 0.164 to 0.076
-/// (the track's frame 0 sits 1.4 cm off the next frames'); over the first five frames a robot
-/// starting from rest moves 2–4 cm.
+/// (the track's frame 0 sits 1.4 cm off the next frames'), and on the held-out unseen clips
+/// (`tests/unseen_clips.rs`, another renderer) from 0.37 / 0.20 / 0.13 to 0.16 / 0.13 / 0.02 rad;
+/// over the first five frames a robot starting from rest moves 2–4 cm.
 pub const MOVING_PIN_FRAMES: usize = 5;
 
-/// Estimates the start heading (see the module doc); `fit_yaw[k]` is frame `k`'s fitted yaw and
-/// σ; `near_m` how far from its rest position the robot's frames still count for the fit.
-pub fn estimate(points: &[TrajectoryPoint], fit_yaw: &[Option<(f64, f64)>], min_speed_m_s: f64, chord_m: f64, near_m: f64) -> Option<StartHeading> {
+/// Estimates the start heading (see the module doc); `fit_yaw[k]` is frame `k`'s fitted yaw and σ.
+pub fn estimate(points: &[TrajectoryPoint], fit_yaw: &[Option<(f64, f64)>], min_speed_m_s: f64, chord_m: f64) -> Option<StartHeading> {
     let first = points.first()?;
     let still = points.iter().take_while(|p| p.vx_m_s.hypot(p.vy_m_s) < min_speed_m_s).count();
-    let mean = |n: usize| points[..n].iter().fold((0.0, 0.0), |a, p| (a.0 + p.x_m / n as f64, a.1 + p.y_m / n as f64));
-    let rest = mean(still.max(1));
     // A robot that moves at once: the curve is pinned to the mean of its first frames, not to
     // frame 0 alone, whose one position error would tilt the fitted tangent.
-    let pin = if still == 0 { mean(MOVING_PIN_FRAMES.min(points.len())) } else { rest };
-    let motion = motion_direction(points, pin, still, chord_m, first.sigma_m);
-    let near = points.iter().take_while(|p| (p.x_m - rest.0).hypot(p.y_m - rest.1) < near_m).count().max(still).max(1);
-    let fit = fit_direction(&fit_yaw[..near.min(fit_yaw.len())], motion.map(|m| m.0));
+    let rest_n = if still == 0 { MOVING_PIN_FRAMES.min(points.len()) } else { still };
+    let rest = points[..rest_n].iter().fold((0.0, 0.0), |a, p| (a.0 + p.x_m / rest_n as f64, a.1 + p.y_m / rest_n as f64));
+    let motion = motion_direction(points, rest, still, chord_m, first.sigma_m);
+    let fit = fit_direction(&fit_yaw[..still.min(fit_yaw.len())], motion.map(|m| m.0));
     let (yaw_rad, sigma_rad) = match (motion, fit) {
         (Some((m, sm)), Some((f, sf))) => {
             let (wm, wf) = (1.0 / (sm * sm), 1.0 / (sf * sf));
@@ -113,7 +100,7 @@ fn motion_direction(points: &[TrajectoryPoint], rest: (f64, f64), still: usize, 
         // Too few points for the curve: the chord, with its curvature bias unknown.
         _ => (0.0, sigma_pos * std::f64::consts::SQRT_2 / chord_m + 0.1),
     };
-    Some((wrap_angle(chord + a.atan()), sigma_a.max(SIGMA_FLOOR_RAD)))
+    Some((wrap_angle(chord + a.atan()), sigma_a.max(0.02)))
 }
 
 fn fit_direction(yaws: &[Option<(f64, f64)>], near: Option<f64>) -> Option<(f64, f64)> {
@@ -134,7 +121,7 @@ fn fit_direction(yaws: &[Option<(f64, f64)>], near: Option<f64>) -> Option<(f64,
     let w: f64 = aligned.iter().map(|(_, s)| 1.0 / (s * s)).sum();
     let mean = aligned.iter().map(|(d, s)| d / (s * s)).sum::<f64>() / w;
     let spread = (aligned.iter().map(|(d, _)| (d - mean).powi(2)).sum::<f64>() / aligned.len() as f64).sqrt();
-    let sigma = (1.0 / w).sqrt().max(spread).max(SIGMA_FLOOR_RAD);
+    let sigma = (1.0 / w).sqrt().max(spread).max(0.05);
     Some((wrap_angle(reference + mean), sigma))
 }
 
@@ -178,7 +165,7 @@ mod tests {
     fn the_curve_is_taken_out_of_the_chord() {
         // 0.8 rad/m over 0.3 m: the chord alone would be 0.12 rad off.
         let pts = track(8, 0.4, 0.8);
-        let h = estimate(&pts, &[], 0.04, 0.3, 0.05).unwrap();
+        let h = estimate(&pts, &[], 0.04, 0.3).unwrap();
         assert_eq!(h.still_frames, 8);
         assert!((h.yaw_rad - 0.4).abs() < 0.02, "start heading {}", h.yaw_rad);
         assert!(h.fit.is_none());
@@ -189,13 +176,13 @@ mod tests {
         let pts = track(8, 0.4, 0.0);
         // The fit says 0.5 - π (the box's back) with σ 0.05: the mean lands between 0.4 and 0.5.
         let fit: Vec<Option<(f64, f64)>> = vec![Some((0.5 - std::f64::consts::PI, 0.05)); 8];
-        let h = estimate(&pts, &fit, 0.04, 0.3, 0.05).unwrap();
+        let h = estimate(&pts, &fit, 0.04, 0.3).unwrap();
         let (f, _) = h.fit.unwrap();
         assert!((f - 0.5).abs() < 1e-9, "fit aligned to {f}");
         assert!(h.yaw_rad > 0.4 && h.yaw_rad < 0.5, "{}", h.yaw_rad);
         // A robot that never moves: the fit's heading alone.
         let standing = track(60, 0.0, 0.0);
-        let h = estimate(&standing[..50], &fit, 0.04, 0.3, 0.05).unwrap();
+        let h = estimate(&standing[..50], &fit, 0.04, 0.3).unwrap();
         assert!(h.motion.is_none());
         assert!((h.yaw_rad - wrap_angle(0.5 - std::f64::consts::PI)).abs() < 1e-9);
     }
@@ -206,21 +193,7 @@ mod tests {
         // first frame). Pinned to frame 0 alone the curve's tangent turned by 0.12 rad.
         let mut pts = track(0, 0.0, 0.0);
         pts[0].y_m += 0.015;
-        let h = estimate(&pts, &[], 0.04, 0.5, 0.05).unwrap();
+        let h = estimate(&pts, &[], 0.04, 0.5).unwrap();
         assert!(h.yaw_rad.abs() < 0.03, "start heading {}", h.yaw_rad);
-    }
-
-    #[test]
-    fn a_robot_that_moves_at_once_gets_the_fit_of_its_first_steps() {
-        // Moves from frame 0, 2 cm a frame: frames 0–2 are within 5 cm of the start. Their fit
-        // says 0.5 (0.1 off the motion's 0.4); the later frames' 1.5 must not count.
-        let pts = track(0, 0.4, 0.0);
-        let fit: Vec<Option<(f64, f64)>> = (0..pts.len()).map(|k| Some((if k < 3 { 0.5 } else { 1.5 }, 0.05))).collect();
-        let h = estimate(&pts, &fit, 0.04, 0.3, 0.05).unwrap();
-        assert_eq!(h.still_frames, 0);
-        let (f, _) = h.fit.unwrap();
-        assert!((f - 0.5).abs() < 1e-9, "fit of the first steps {f}");
-        // Equal floors: the even mean of the two.
-        assert!((h.yaw_rad - 0.45).abs() < 0.01, "{}", h.yaw_rad);
     }
 }
