@@ -149,10 +149,10 @@ pub enum Command {
         #[arg(long, value_name = "DIR")]
         dir: Option<PathBuf>,
         /// With --dir: start a new file once one holds about this many MB.
-        #[arg(long, value_name = "MB", requires = "dir", value_parser = positive_f64)]
+        #[arg(long, value_name = "MB", requires = "dir", conflicts_with = "out", value_parser = positive_f64, allow_negative_numbers = true)]
         max_mb: Option<f64>,
         /// Stop after this many seconds.
-        #[arg(long, value_name = "S", value_parser = positive_f64)]
+        #[arg(long, value_name = "S", value_parser = positive_f64, allow_negative_numbers = true)]
         duration: Option<f64>,
     },
     /// Publish the IPC services as ROS 2 topics over DDS (RustDDS; no ROS installation):
@@ -173,7 +173,7 @@ pub enum Command {
         #[arg(long)]
         tf: bool,
         /// Stop after this many seconds.
-        #[arg(long, value_name = "S", value_parser = positive_f64)]
+        #[arg(long, value_name = "S", value_parser = positive_f64, allow_negative_numbers = true)]
         duration: Option<f64>,
     },
     /// The gateway process: TCP for planners ↔ IPC.
