@@ -35,6 +35,11 @@ pub struct Staged {
 /// annotated.mp4 is written at half size from this frame width up, px.
 pub const ANNOTATE_HALF_FROM_PX: u32 = 960;
 
+/// run.mcap could not be written: an output error naming the file.
+fn recording_failed(path: &std::path::Path, message: String) -> PipelineError {
+    PipelineError::Report(ReportError::Io { path: path.to_path_buf(), message })
+}
+
 /// The plot's and the overlay's colours (RGB).
 const TRAJECTORY_RGB: [u8; 3] = [40, 120, 255];
 const PATH_RGB: [u8; 3] = [255, 140, 0];
@@ -59,7 +64,7 @@ pub fn write_outputs(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &mut O
     let data = req.record_mcap.then(|| record_data(req, seen, found, routed));
     let scene_image = req.dreamed.as_ref().map(|d| d.scene_image.clone());
     let run = data.as_ref().map(|d| RunRecord { video: req.video, camera: &inputs.camera, scene_image: scene_image.as_deref(), frames: &d.frames, plan: &d.plan, start_unix_ns: d.start_unix_ns });
-    let record_err = |e: crate::record::RecordError| PipelineError::Report(ReportError::Io { path: mcap_path.clone(), message: e.to_string() });
+    let record_err = |e: crate::record::RecordError| recording_failed(&mcap_path, e.to_string());
     let mut recorder = match &run {
         Some(run) => {
             let t = timer.start();
@@ -214,8 +219,8 @@ fn annotate(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, foun
         let recorded = worker.map(|w| w.join());
         frames?;
         match recorded {
-            Some(Ok(Err(e))) => Err(PipelineError::Report(ReportError::Io { path: staged.staging.path(RUN_MCAP), message: e.to_string() })),
-            Some(Err(_)) => Err(PipelineError::Report(ReportError::Io { path: staged.staging.path(RUN_MCAP), message: "the recording thread panicked".into() })),
+            Some(Ok(Err(e))) => Err(recording_failed(&staged.staging.path(RUN_MCAP), e.to_string())),
+            Some(Err(_)) => Err(recording_failed(&staged.staging.path(RUN_MCAP), "the recording thread panicked".into())),
             _ => Ok(()),
         }
     })?;

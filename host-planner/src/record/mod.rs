@@ -212,9 +212,10 @@ fn jpeg(img: &image::RgbImage) -> Result<Vec<u8>, String> {
 
 /// A `run.mcap` being written: [`Recorder::create`] (the channels, the scene photo),
 /// [`Recorder::image`] for each frame's picture in order, then [`Recorder::finish`] (the poses,
-/// measurements, trajectory and plan). [`write_run`] does all three, decoding the video itself;
-/// the extraction's annotated-video pass hands over the frames it decodes anyway instead
-/// ([`crate::pipeline`]), so the video is not decoded a third time.
+/// measurements, trajectory and plan). The pictures come from [`Recorder::images_from_video`],
+/// which decodes the video itself, or from the extraction's annotated-video pass, which hands
+/// over the frames it decodes anyway ([`crate::pipeline`]), so the video is not decoded a third
+/// time.
 pub struct Recorder<'a> {
     out: Out,
     run: &'a RunRecord<'a>,
@@ -352,9 +353,7 @@ impl<'a> Recorder<'a> {
         let bytes = std::fs::metadata(&path).map_err(|e| RecordError::Io { path: path.clone(), message: e.to_string() })?.len();
         Ok(Recorded { path, bytes, messages, topics: channels.keys().map(|t| t.to_string()).collect() })
     }
-}
 
-impl Recorder<'_> {
     /// Decodes the video for the pictures still wanted: the decoding and shrinking on a thread
     /// of their own, a frame or two ahead of the JPEG encoding and writing here.
     pub fn images_from_video(&mut self) -> Result<(), RecordError> {
@@ -383,13 +382,6 @@ impl Recorder<'_> {
             Ok(())
         })
     }
-}
-
-/// Writes `run.mcap` at `path` (see the module doc), decoding the video for its pictures.
-pub fn write_run(path: &Path, run: &RunRecord<'_>) -> Result<Recorded, RecordError> {
-    let mut rec = Recorder::create(path, run)?;
-    rec.images_from_video()?;
-    rec.finish()
 }
 
 #[cfg(test)]
