@@ -10,6 +10,17 @@ use python_common::ci;
 use std::path::Path;
 use std::process::Command;
 
+/// `dir/run.mcap` read back by `scripts/crosscheck/read_mcap.py` against `dir/plan.json`: its
+/// JSON summary (message counts per topic, the plan check); the test fails if the readers refuse it.
+fn read_back(py: &str, dir: &Path) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/crosscheck/read_mcap.py");
+    let r = Command::new(py).arg(script).arg(dir.join("run.mcap")).arg(dir.join("plan.json")).output().unwrap();
+    let text = String::from_utf8_lossy(&r.stdout);
+    println!("{text}");
+    assert!(r.status.success(), "the Python readers refused {}: {text} {}", dir.join("run.mcap").display(), String::from_utf8_lossy(&r.stderr));
+    serde_json::from_str(text.trim()).unwrap()
+}
+
 #[test]
 fn run_mcap_decodes_with_the_python_readers_and_holds_the_plan() {
     let Some(py) = python_common::python_with("mcap, mcap_ros2") else { return };
@@ -37,49 +48,36 @@ fn run_mcap_decodes_with_the_python_readers_and_holds_the_plan() {
     let rec = &report["recording"];
     let mcap_s = report["timings_s"]["stages"].as_array().unwrap().iter().find(|s| s["stage"] == "mcap").map(|s| s["seconds"].as_f64().unwrap());
     println!("MCAP-FIGURE {} bytes, {} messages, written in {mcap_s:?} s of {} s (debug build)", rec["bytes"], rec["messages"], report["timings_s"]["total"]);
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/crosscheck/read_mcap.py");
-    let r = Command::new(&py).arg(&script).arg(out.join("run.mcap")).arg(out.join("plan.json")).output().unwrap();
-    let text = String::from_utf8_lossy(&r.stdout);
-    println!("{text}");
-    assert!(r.status.success(), "the Python readers refused run.mcap: {text} {}", String::from_utf8_lossy(&r.stderr));
-    let v: serde_json::Value = serde_json::from_str(text.trim()).unwrap();
+    let v = read_back(&py, &out);
     assert_eq!(v["counts"]["/dreamtonav/dream/compressed"], report["video"]["frames"]);
+    // `extract` of the plan's dream into `dir` with `flags`.
+    let extract = |dir: &Path, flags: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_dreamtonav"))
+            .arg("extract")
+            .args(flags)
+            .arg("--video")
+            .arg(out.join("dream").join("dream.mp4"))
+            .arg("--robot")
+            .arg(d.join("robot.toml"))
+            .arg("--camera")
+            .arg(d.join("camera.toml"))
+            .arg("--out")
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
     // With annotated.mp4 (the default) the pictures come from that pass's decode instead: the
     // same frames, readable the same way.
     let out3 = out.join("annotated");
-    let o = Command::new(env!("CARGO_BIN_EXE_dreamtonav"))
-        .args(["extract", "--video"])
-        .arg(out.join("dream").join("dream.mp4"))
-        .arg("--robot")
-        .arg(d.join("robot.toml"))
-        .arg("--camera")
-        .arg(d.join("camera.toml"))
-        .arg("--out")
-        .arg(&out3)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    extract(&out3, &[]);
     assert!(out3.join("annotated.mp4").is_file());
-    let r = Command::new(&py).arg(&script).arg(out3.join("run.mcap")).arg(out3.join("plan.json")).output().unwrap();
-    let text3 = String::from_utf8_lossy(&r.stdout);
-    assert!(r.status.success(), "the Python readers refused the annotated run's run.mcap: {text3} {}", String::from_utf8_lossy(&r.stderr));
-    let v3: serde_json::Value = serde_json::from_str(text3.trim()).unwrap();
-    assert_eq!(v3["counts"]["/dreamtonav/dream/compressed"], report["video"]["frames"], "{text3}");
-    assert_eq!(v3["counts"]["/dreamtonav/detections"], v["counts"]["/dreamtonav/detections"], "{text3}");
+    let v3 = read_back(&py, &out3);
+    assert_eq!(v3["counts"]["/dreamtonav/dream/compressed"], report["video"]["frames"], "{v3}");
+    assert_eq!(v3["counts"]["/dreamtonav/detections"], v["counts"]["/dreamtonav/detections"], "{v3}");
     // --no-mcap leaves it out.
     let out2 = out.join("no-mcap");
-    let o = Command::new(env!("CARGO_BIN_EXE_dreamtonav"))
-        .args(["extract", "--no-video", "--no-mcap", "--video"])
-        .arg(out.join("dream").join("dream.mp4"))
-        .arg("--robot")
-        .arg(d.join("robot.toml"))
-        .arg("--camera")
-        .arg(d.join("camera.toml"))
-        .arg("--out")
-        .arg(&out2)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    extract(&out2, &["--no-video", "--no-mcap"]);
     assert!(out2.join("plan.json").is_file() && !out2.join("run.mcap").exists());
     let _ = std::fs::remove_dir_all(&out);
 }
