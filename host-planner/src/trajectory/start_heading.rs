@@ -44,7 +44,7 @@ pub struct StartHeading {
 /// Five: on the 34 unseen-style scenes the motion's error against the dream's truth fell from
 /// median 0.158 to 0.077 rad (three: 0.104), on the paper's quadruped course from 0.164 to 0.076
 /// (the track's frame 0 sits 1.4 cm off the next frames'), and on the held-out unseen clips
-/// (`tests/unseen_clips.rs`, another renderer) from 0.37 / 0.20 / 0.13 to 0.16 / 0.13 / 0.02 rad;
+/// (`tests/unseen_clips.rs`, another renderer) from 0.37 / 0.20 / 0.13 (the test's figures of 24 Dec) to 0.16 / 0.13 / 0.02 rad;
 /// over the first five frames a robot starting from rest moves 2–4 cm.
 pub const MOVING_PIN_FRAMES: usize = 5;
 
