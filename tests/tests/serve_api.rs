@@ -149,6 +149,13 @@ fn uploads_are_checked_and_bad_requests_named() {
     let (status, body) = post(&format!("{b}/api/runs"), &[APP], bad_robot.as_bytes());
     assert_eq!(status, 400, "{body}");
     assert!(body.contains("robot file"), "{body}");
+    // The estimate's lens and height: only with camera auto, and in range.
+    let (status, body) = post(&format!("{b}/api/runs"), &[APP], br#"{"example":"ugv-red-blue","command":"go","camera_example":"auto","camera_hfov_deg":400}"#);
+    assert_eq!(status, 400, "{body}");
+    assert!(body.contains("camera_hfov_deg: 10 to 170 degrees, got 400"), "{body}");
+    let (status, body) = post(&format!("{b}/api/runs"), &[APP], br#"{"example":"ugv-red-blue","command":"go","camera_height_m":1.5}"#);
+    assert_eq!(status, 400, "{body}");
+    assert!(body.contains("camera_height_m: only with camera_example"), "{body}");
     let (status, body) = post(&format!("{b}/api/runs"), &[APP], br#"{"example":"no-such","command":"go"}"#);
     assert_eq!(status, 400, "{body}");
     assert!(json(&body)["error"].as_str().unwrap().contains("no example \"no-such\""), "{body}");
@@ -186,8 +193,10 @@ fn two_plans_at_once_then_one_sent_to_a_simulated_robot_and_one_refused() {
     let b = &server.base;
     // Both requests before either finishes (two planning slots by default).
     let mut ids = Vec::new();
+    // The second with its camera estimated from the photo (the example's exact FOV given).
     for example in ["ugv-red-blue", "ugv-cylinder"] {
-        let req = format!(r#"{{"example":"{example}","command":"COMMAND"}}"#);
+        let camera = if example == "ugv-cylinder" { r#","camera_example":"auto","camera_hfov_deg":64.979"# } else { "" };
+        let req = format!(r#"{{"example":"{example}","command":"COMMAND"{camera}}}"#);
         let command = std::fs::read_to_string(serve::examples().join(example).join("commands.txt")).unwrap().lines().map(str::trim).find(|l| !l.is_empty() && !l.starts_with('#')).unwrap().to_string();
         let (status, body) = post(&format!("{b}/api/runs"), &[APP], req.replace("COMMAND", &command).as_bytes());
         assert_eq!(status, 200, "{body}");
@@ -209,6 +218,11 @@ fn two_plans_at_once_then_one_sent_to_a_simulated_robot_and_one_refused() {
         let (status, page) = get(&format!("{b}/runs/{id}/report.html"), &[]);
         assert_eq!(status, 200);
         assert!(page.contains(&format!("\"plan_id\":{}", v["plan_id"])), "the review page carries run {id}'s plan");
+        if example == "ugv-cylinder" {
+            let cfg = hw_config::CameraConfig::load(folder.join("camera.toml")).unwrap();
+            assert!((cfg.mount.height_m / 1.6 - 1.0).abs() < 0.1 && (cfg.mount.pitch_deg - 35.0).abs() < 3.0, "the estimated camera: {:?}", cfg.mount);
+            assert!(page.contains("\"camera_estimate\"") && page.contains("\"pitch_sigma_deg\""), "the review page carries the estimate");
+        }
         folders.push(folder);
     }
     assert_ne!(folders[0], folders[1]);

@@ -123,9 +123,17 @@ async fn first_paint_ms(c: &Client, page: &Path) -> Option<f64> {
     samples.get(samples.len() / 2).copied()
 }
 
-/// Plans `example`'s first command from the page; the run's state once it has finished.
-async fn plan_example(c: &Client, example: &str) -> String {
+/// Plans `example`'s first command from the page (with `auto_hfov_deg`, its camera estimated
+/// from the photo with that field of view); the run's state once it has finished.
+async fn plan_example(c: &Client, example: &str, auto_hfov_deg: Option<f64>) -> String {
     choose(c, "source", &format!("example:{example}")).await;
+    if let Some(hfov) = auto_hfov_deg {
+        choose(c, "camera-file", "auto").await;
+        let field = c.find(Locator::Id("camera-hfov")).await.unwrap();
+        assert!(field.is_displayed().await.unwrap(), "the field of view is asked for with camera auto");
+        field.clear().await.unwrap();
+        field.send_keys(&hfov.to_string()).await.unwrap();
+    }
     let command = c.find(Locator::Id("command")).await.unwrap().prop("value").await.unwrap().unwrap_or_default();
     assert!(!command.is_empty(), "the example's first command is filled in");
     // The last run's title and state cleared, so that only the new run's can satisfy the waits.
@@ -193,7 +201,7 @@ async fn plan_review_approve_and_watch_in_headless_chromium() {
     shot(&c, &shots, "bad-upload.png").await;
 
     // Plan the example; the review page.
-    let state = plan_example(&c, "ugv-red-blue").await;
+    let state = plan_example(&c, "ugv-red-blue", None).await;
     assert_eq!(state, "done", "#run-error: {}", text(&c, "run-error").await);
     let frame = c.find(Locator::Id("review")).await.unwrap();
     frame.enter_frame().await.unwrap();
@@ -226,8 +234,19 @@ async fn plan_review_approve_and_watch_in_headless_chromium() {
 
     // A plan for another robot: the robot refuses, and the page says so.
     c.execute("window.scrollTo(0, 0)", vec![]).await.unwrap();
-    let state = plan_example(&c, "ugv-cylinder").await;
+    // Its camera estimated from the photo: the review page shows the estimate and its 1σ.
+    let state = plan_example(&c, "ugv-cylinder", Some(64.979)).await;
     assert_eq!(state, "done", "#run-error: {}", text(&c, "run-error").await);
+    let frame = c.find(Locator::Id("review")).await.unwrap();
+    frame.enter_frame().await.unwrap();
+    // (Waited for: the frame may still hold the first run's page for a moment.)
+    let camera = c.wait().for_element(Locator::Id("camera-estimate")).await.unwrap().text().await.unwrap();
+    assert!(camera.contains("robot's silhouette") && camera.contains("(1σ)") && camera.contains("4 m ahead"), "{camera}");
+    c.execute("document.getElementById('camera-estimate').scrollIntoView()", vec![]).await.unwrap();
+    c.enter_parent_frame().await.unwrap();
+    c.execute("document.getElementById('review').scrollIntoView()", vec![]).await.unwrap();
+    shot(&c, &shots, "camera-estimate.png").await;
+    c.execute("window.scrollTo(0, 0)", vec![]).await.unwrap();
     c.find(Locator::Id("approve")).await.unwrap().click().await.unwrap();
     let msg = wait_text(&c, "message", "the refusal", 60, |t| !t.is_empty()).await;
     assert!(msg.contains("refused") && msg.contains("WrongRobot"), "{msg}");

@@ -169,6 +169,31 @@
       ]));
     }
 
+    // The camera file, when `--camera auto` estimated it from the photo.
+    const C = R.camera_estimate;
+    if (C) {
+      const cam = card("Camera (estimated from the photo)");
+      cam.id = "camera-estimate";
+      const pm = (v, sg, d, unit) => `${fmt(v, d)} ± ${fmt(sg, d)}${unit} (1σ)`;
+      cam.append(kv([
+        ["from", C.method],
+        ["height", C.height_given ? `${fmt(C.height_m, 2)} m (given)` : pm(C.height_m, C.height_sigma_m, 2, " m")],
+        ["pitch", pm(C.pitch_deg, C.pitch_sigma_deg, 1, "°")],
+        ["roll", pm(C.roll_deg, C.roll_sigma_deg, 1, "°")],
+        ["lens", `${C.width_px}×${C.height_px}, f ${fmt(C.f_px, 1)} px, horizontal FOV ${fmt(C.hfov_deg, 1)}° (${C.focal_source})`],
+        ["robot fit", C.robot ? `at (${fmt(C.robot.pose[0], 2)}, ${fmt(C.robot.pose[1], 2)}) m, silhouette RMS ${fmt(C.robot.rms_px, 2)} px` : null],
+        ["marker", C.marker ? `${fmt(C.marker.side_m, 3)} m square at (${fmt(C.marker.centre_m[0], 2)}, ${fmt(C.marker.centre_m[1], 2)}) m, corner RMS ${fmt(C.marker.rms_px, 2)} px, seen ${fmt(C.marker.elevation_deg, 0)}° above the floor` : null],
+        ["camera file", C.camera_file],
+      ]));
+      cam.append(el("p", { class: "muted", text: "What the mount's 1σ does to positions on the ground:" }));
+      const ge = el("table", { id: "camera-ground-errors" }, el("tr", {}, ...["at", "x, y (m)", "ground-position 1σ (m)"].map(h => el("th", { text: h }))));
+      for (const g of C.ground_errors || []) {
+        ge.append(el("tr", {}, el("td", { text: g.at }), el("td", { class: "num", text: `${fmt(g.x_m, 2)}, ${fmt(g.y_m, 2)}` }), el("td", { class: "num", text: g.sigma_m == null ? "not in view" : fmt(g.sigma_m) })));
+      }
+      cam.append(ge);
+      if (C.assumptions && C.assumptions.length) cam.append(el("p", { class: "muted", text: "Assumed: " + C.assumptions.join("; ") + "." }));
+    }
+
     // The video with a frame scrubber, and the top-down plot it drives.
     const vc = card("Dream video (annotated)");
     let video = null;

@@ -12,7 +12,7 @@
 //! | `GET /` | the app (embedded [`assets`]) |
 //! | `GET /api/examples` | the shipped examples and their commands |
 //! | `POST /api/uploads` | a scene photo as the request body (PNG, JPEG or WebP, at most `--max-upload-mb`); its id |
-//! | `POST /api/runs` | start a plan: `{example | upload, command, robot_toml?, camera_toml?, seed?, dreams?}` |
+//! | `POST /api/runs` | start a plan: `{example | upload, command, robot_toml?, camera_toml? or camera_example: "auto" with camera_hfov_deg? camera_height_m?, seed?, dreams?}` |
 //! | `GET /api/runs`, `GET /api/runs/{id}` | the runs; one run's state, stage progress and notes |
 //! | `GET /runs/{id}/{file}` | a run's report.html, annotated.mp4, plan.json, PNGs |
 //! | `POST /api/runs/{id}/approve` | send the run's plan to the robot (refused unless the dream check passed) |

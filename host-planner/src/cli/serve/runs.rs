@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::robot::{Live, RobotTarget};
 use super::ServeArgs;
+use crate::cli::camera::EstimateArgs;
 use crate::cli::args::{BackendArgs, DetectorArgs, ExtractionArgs, MethodArg, ModelArgs};
 use crate::cli::demo::examples_dir;
 use crate::cli::plan::{plan_with, PlanArgs};
@@ -97,6 +98,11 @@ pub struct RunRequest {
     pub camera_example: Option<String>,
     /// … or the text of one.
     pub camera_toml: Option<String>,
+    /// With `camera_example = "auto"`: the photo's horizontal field of view, degrees (else its
+    /// EXIF focal length is needed).
+    pub camera_hfov_deg: Option<f64>,
+    /// With `camera_example = "auto"`: the camera's height above the floor, m, when known.
+    pub camera_height_m: Option<f64>,
     /// Generation seed.
     #[serde(default)]
     pub seed: u64,
@@ -261,6 +267,17 @@ impl AppState {
         if !(1..=16).contains(&dreams) {
             return Err(Refusal::bad(format!("dreams: 1 to 16, got {dreams}")));
         }
+        let auto = req.camera_example.as_deref() == Some("auto") && req.camera_toml.is_none();
+        if !auto && (req.camera_hfov_deg.is_some() || req.camera_height_m.is_some()) {
+            return Err(Refusal::bad("camera_hfov_deg / camera_height_m: only with camera_example \"auto\" (a camera file already says both)"));
+        }
+        if let Some(f) = req.camera_hfov_deg.filter(|f| !(10.0..=170.0).contains(f)) {
+            return Err(Refusal::bad(format!("camera_hfov_deg: 10 to 170 degrees, got {f}")));
+        }
+        if let Some(h) = req.camera_height_m.filter(|h| !(0.1..=20.0).contains(h)) {
+            return Err(Refusal::bad(format!("camera_height_m: 0.1 to 20 m, got {h}")));
+        }
+        let camera_estimate = Box::new(EstimateArgs { hfov_deg: req.camera_hfov_deg, height_m: req.camera_height_m, ..Default::default() });
         let example_dir = |name: &str, field: &str| -> Result<PathBuf, Refusal> {
             let known = list_examples();
             if known.iter().any(|e| e.name == name) {
@@ -318,7 +335,7 @@ impl AppState {
             prompt: command.to_string(),
             robot,
             camera,
-            camera_estimate: Default::default(),
+            camera_estimate,
             backends: self.backends.clone(),
             seed: req.seed,
             dreams,

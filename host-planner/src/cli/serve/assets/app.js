@@ -23,6 +23,7 @@
     opt($("camera-file"), "auto", "auto: estimate from the photo"); opt($("camera-file"), "upload", "upload a camera TOML…");
     $("robot-file").value = examples.length ? examples[0].name : "upload";
     $("camera-file").value = examples.length ? examples[0].name : "auto";
+    cameraChanged();
     sourceChanged();
   }
   function sourceChanged() {
@@ -32,11 +33,16 @@
     if (!up) {
       const e = examples.find(x => "example:" + x.name === v);
       if (e) { for (const c of e.commands) opt(dl, c, c); $("command").value = e.commands[0] || ""; $("robot-file").value = e.name; $("camera-file").value = e.name; }
+      cameraChanged();
     }
   }
   $("source").addEventListener("change", sourceChanged);
   $("robot-file").addEventListener("change", () => { $("robot-upload").hidden = $("robot-file").value !== "upload"; });
-  $("camera-file").addEventListener("change", () => { $("camera-upload").hidden = $("camera-file").value !== "upload"; });
+  function cameraChanged() {
+    $("camera-upload").hidden = $("camera-file").value !== "upload";
+    $("camera-auto-row").hidden = $("camera-file").value !== "auto";
+  }
+  $("camera-file").addEventListener("change", cameraChanged);
 
   async function fileText(input, what) {
     const f = input.files[0];
@@ -59,6 +65,12 @@
       const rf = $("robot-file").value, cf = $("camera-file").value;
       if (rf === "upload") req.robot_toml = await fileText($("robot-upload"), "robot"); else if (rf) req.robot_example = rf;
       if (cf === "upload") req.camera_toml = await fileText($("camera-upload"), "camera"); else if (cf) req.camera_example = cf;
+      if (cf === "auto") {
+        // Empty fields: the photo's EXIF focal length, and the height estimated too.
+        const hfov = $("camera-hfov").value, height = $("camera-height").value;
+        if (hfov !== "") req.camera_hfov_deg = Number(hfov);
+        if (height !== "") req.camera_height_m = Number(height);
+      }
       const r = await api("/api/runs", { method: "POST", headers: Object.assign({ "Content-Type": "application/json" }, POST), body: JSON.stringify(req) });
       await refreshRuns();
       open(r.id);
