@@ -147,8 +147,8 @@ fn annotate(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, foun
     let n = seen.per_frame.len();
     let traj_xy = found.trajectory.xy();
     // x264 "ultrafast": half veryfast's encode time here (a bigger file; a visualisation, not
-    // the product). Frames wider than ANNOTATE_HALF_FROM_PX are drawn at full size and written
-    // at half: a quarter of the pixels to encode.
+    // the product). Frames wider than ANNOTATE_HALF_FROM_PX are halved and drawn on at half
+    // scale: a quarter of the pixels to draw and encode.
     let half = w >= ANNOTATE_HALF_FROM_PX && w % 2 == 0 && h % 2 == 0;
     let (ow, oh) = if half { (w / 2, h / 2) } else { (w, h) };
     let mut writer = VideoWriter::create(staged.staging.path("annotated.mp4"), ow, oh, &WriterOptions { fps: inputs.fps(), preset: "ultrafast".into(), ..WriterOptions::default() })?;
@@ -181,34 +181,40 @@ fn annotate(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, foun
                 if k >= n {
                     break;
                 }
+                // Frames written at half size are halved before the drawing (once: the
+                // recording's 640-px picture of a 1280-px frame is the same half frame, clean)
+                // and drawn at half scale, a quarter of the pixels to draw on.
+                let t = timer.start();
+                if half {
+                    video::halve(&frame, &mut small);
+                }
+                timer.add("annotate_encode", t);
                 if let Some(kr) = k_record {
-                    // The clean frame, before the drawing; a send fails only when the recording
-                    // thread has stopped on an error, which its join below reports.
+                    // The clean frame; a send fails only when the recording thread has stopped
+                    // on an error, which its join below reports.
                     let t = timer.start();
-                    let _ = tx.send(Recorder::picture(kr, &frame));
+                    let picture = if half && kr == 2 { image::RgbImage::from_raw(small.width, small.height, small.data.clone()) } else { Recorder::picture(kr, &frame) };
+                    let _ = tx.send(picture);
                     timer.add("mcap", t);
                 }
+                let (out, scale) = if half { (&mut small, 0.5) } else { (&mut frame, 1.0) };
                 let t = timer.start();
-                let mut c = Canvas { width: frame.width, height: frame.height, data: &mut frame.data };
+                let mut c = Canvas { width: out.width, height: out.height, data: &mut out.data };
                 if let Some(o) = found.observations.get(k)
                     && let Some(b) = o.bbox
                 {
                     let col = if o.source == BoxSource::Detected { [40, 220, 60] } else { [250, 220, 0] };
-                    c.rect(b.u_min_px, b.v_min_px, b.u_max_px, b.v_max_px, 2.0, col);
+                    c.rect(scale * b.u_min_px, scale * b.v_min_px, scale * b.u_max_px, scale * b.v_max_px, (2.0 * scale).max(1.0), col);
                 }
-                let so_far: Vec<(f64, f64)> = traj_xy[..=k].iter().filter_map(|&(x, y)| pixel_in_frame(&inputs.camera, &seen.poses[k], x, y)).collect();
-                c.polyline(&so_far, 3.0, [40, 120, 255]);
-                if let Some((u, v)) = pixel_in_frame(&inputs.camera, &seen.poses[k], traj_xy[k].0, traj_xy[k].1) {
-                    c.disc(u, v, 6.0, [230, 30, 30]);
+                let at = |x: f64, y: f64| pixel_in_frame(&inputs.camera, &seen.poses[k], x, y).map(|(u, v)| (scale * u, scale * v));
+                let so_far: Vec<(f64, f64)> = traj_xy[..=k].iter().filter_map(|&(x, y)| at(x, y)).collect();
+                c.polyline(&so_far, 3.0 * scale, [40, 120, 255]);
+                if let Some((u, v)) = at(traj_xy[k].0, traj_xy[k].1) {
+                    c.disc(u, v, 6.0 * scale, [230, 30, 30]);
                 }
                 timer.add("annotate_draw", t);
                 let t = timer.start();
-                if half {
-                    video::halve(&frame, &mut small);
-                    writer.write(&small)?;
-                } else {
-                    writer.write(&frame)?;
-                }
+                writer.write(out)?;
                 timer.add("annotate_encode", t);
                 (req.progress)("annotated video", k as u64 + 1, n as u64);
             }

@@ -137,14 +137,14 @@ impl Iterator for VideoReader {
 pub fn halve(frame: &Frame, out: &mut Frame) {
     let (w, ow, oh) = (frame.width as usize, out.width as usize, out.height as usize);
     out.index = frame.index;
-    for y in 0..oh {
-        let (r0, r1) = (&frame.data[2 * y * w * 3..(2 * y + 1) * w * 3], &frame.data[(2 * y + 1) * w * 3..(2 * y + 2) * w * 3]);
-        let row = &mut out.data[y * ow * 3..(y + 1) * ow * 3];
-        for x in 0..ow {
+    for (y, row) in out.data.chunks_exact_mut(ow * 3).take(oh).enumerate() {
+        let r0 = &frame.data[2 * y * w * 3..][..ow * 6];
+        let r1 = &frame.data[(2 * y + 1) * w * 3..][..ow * 6];
+        // Whole pixels at a time, without index arithmetic: the compiler vectorises this loop.
+        for ((o, a), b) in row.chunks_exact_mut(3).zip(r0.chunks_exact(6)).zip(r1.chunks_exact(6)) {
             for c in 0..3 {
-                let i = 6 * x + c;
-                let sum = u16::from(r0[i]) + u16::from(r0[i + 3]) + u16::from(r1[i]) + u16::from(r1[i + 3]);
-                row[3 * x + c] = ((sum + 2) / 4) as u8;
+                let sum = u16::from(a[c]) + u16::from(a[c + 3]) + u16::from(b[c]) + u16::from(b[c + 3]);
+                o[c] = ((sum + 2) >> 2) as u8;
             }
         }
     }
