@@ -1,6 +1,8 @@
 //! `run.mcap` read back by independent implementations: the Python `mcap` reader and
 //! `mcap-ros2-support`'s CDR decoder (`scripts/crosscheck/read_mcap.py`) resolve every schema,
-//! decode every message, and find the plan's Path equal to plan.json within 1 mm.
+//! decode every message, and find the plan's Path equal to plan.json within 1 mm; and Rerun's own
+//! MCAP importer (`scripts/crosscheck/rerun_import.py`, the `rerun-sdk` wheel's CLI) makes the
+//! archetypes its viewer draws of it (images, pinholes, transforms, the plan's points).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod python_common;
@@ -18,6 +20,17 @@ fn read_back(py: &str, dir: &Path) -> serde_json::Value {
     let text = String::from_utf8_lossy(&r.stdout);
     println!("{text}");
     assert!(r.status.success(), "the Python readers refused {}: {text} {}", dir.join("run.mcap").display(), String::from_utf8_lossy(&r.stderr));
+    serde_json::from_str(text.trim()).unwrap()
+}
+
+/// `file` imported by Rerun (`scripts/crosscheck/rerun_import.py`): per entity, the archetypes;
+/// the test fails if one the viewer needs is missing.
+fn rerun_import(py: &str, file: &Path) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/crosscheck/rerun_import.py");
+    let r = Command::new(py).arg(script).arg(file).output().unwrap();
+    let text = String::from_utf8_lossy(&r.stdout);
+    println!("{text}");
+    assert!(r.status.success(), "Rerun's importer did not make what its viewer draws of {}: {text} {}", file.display(), String::from_utf8_lossy(&r.stderr));
     serde_json::from_str(text.trim()).unwrap()
 }
 
@@ -50,6 +63,11 @@ fn run_mcap_decodes_with_the_python_readers_and_holds_the_plan() {
     println!("MCAP-FIGURE {} bytes, {} messages, written in {mcap_s:?} s of {} s (debug build)", rec["bytes"], rec["messages"], report["timings_s"]["total"]);
     let v = read_back(&py, &out);
     assert_eq!(v["counts"]["/dreamtonav/dream/compressed"], report["video"]["frames"]);
+    assert_eq!(v["counts"]["/dreamtonav/scene/compressed"], 1, "the photo: {v}");
+    if let Some(py_rerun) = python_common::python_with("rerun") {
+        let r = rerun_import(&py_rerun, &out.join("run.mcap"));
+        assert!(r["entities"]["/dreamtonav/scene/compressed"].as_array().unwrap().iter().any(|a| a == "EncodedImage"), "{r}");
+    }
     // `extract` of the plan's dream into `dir` with `flags`.
     let extract = |dir: &Path, flags: &[&str]| {
         let o = Command::new(env!("CARGO_BIN_EXE_dreamtonav"))

@@ -163,6 +163,59 @@ pub struct TfMessage {
     pub transforms: Vec<TransformStamped>,
 }
 
+/// `sensor_msgs/msg/PointField`: one field of a [`PointCloud2`]'s points.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PointField {
+    /// The field's name (`x`, `y`, `z`, …).
+    pub name: String,
+    /// Its byte offset in a point.
+    pub offset: u32,
+    /// Its type ([`PointField::FLOAT32`], …).
+    pub datatype: u8,
+    /// Elements per point.
+    pub count: u32,
+}
+
+impl PointField {
+    /// `datatype` of a 32-bit float.
+    pub const FLOAT32: u8 = 7;
+}
+
+/// `sensor_msgs/msg/PointCloud2`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PointCloud2 {
+    /// Header.
+    pub header: Header,
+    /// Rows (1: unordered).
+    pub height: u32,
+    /// Points per row.
+    pub width: u32,
+    /// The fields of a point.
+    pub fields: Vec<PointField>,
+    /// Whether `data` is big-endian.
+    pub is_bigendian: bool,
+    /// Bytes per point.
+    pub point_step: u32,
+    /// Bytes per row.
+    pub row_step: u32,
+    /// The points.
+    #[serde(serialize_with = "byte_sequence")]
+    pub data: Vec<u8>,
+    /// No invalid (NaN) points.
+    pub is_dense: bool,
+}
+
+impl PointCloud2 {
+    /// An unordered cloud of `points` (x, y, z in m, stored as little-endian `float32`).
+    pub fn xyz(header: Header, points: &[(f64, f64, f64)]) -> Self {
+        let fields = ["x", "y", "z"].iter().zip(0u32..).map(|(n, i)| PointField { name: (*n).into(), offset: 4 * i, datatype: PointField::FLOAT32, count: 1 }).collect();
+        let data: Vec<u8> = points.iter().flat_map(|&(x, y, z)| [x as f32, y as f32, z as f32]).flat_map(f32::to_le_bytes).collect();
+        let n = points.len() as u32;
+        let is_dense = points.iter().all(|&(x, y, z)| x.is_finite() && y.is_finite() && z.is_finite());
+        Self { header, height: 1, width: n, fields, is_bigendian: false, point_step: 12, row_step: 12 * n, data, is_dense }
+    }
+}
+
 /// `sensor_msgs/msg/RegionOfInterest`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub struct RegionOfInterest {
@@ -361,6 +414,7 @@ const TRANSFORM_STAMPED: &str = "MSG: geometry_msgs/TransformStamped\nstd_msgs/H
 const TWIST: &str = "MSG: geometry_msgs/Twist\nVector3 linear\nVector3 angular\n";
 const POSE_COV: &str = "MSG: geometry_msgs/PoseWithCovariance\nPose pose\nfloat64[36] covariance\n";
 const TWIST_COV: &str = "MSG: geometry_msgs/TwistWithCovariance\nTwist twist\nfloat64[36] covariance\n";
+const POINT_FIELD: &str = "MSG: sensor_msgs/PointField\nuint8 INT8    = 1\nuint8 UINT8   = 2\nuint8 INT16   = 3\nuint8 UINT16  = 4\nuint8 INT32   = 5\nuint8 UINT32  = 6\nuint8 FLOAT32 = 7\nuint8 FLOAT64 = 8\nstring name\nuint32 offset\nuint8  datatype\nuint32 count\n";
 const ROI: &str = "MSG: sensor_msgs/RegionOfInterest\nuint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n";
 
 fn schema(main: &str, deps: &[&str]) -> String {
@@ -382,6 +436,10 @@ pub fn schema_text(type_name: &str) -> Option<String> {
         "sensor_msgs/msg/CameraInfo" => schema(
             "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\nfloat64[9] k\nfloat64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\nRegionOfInterest roi\n",
             &[HEADER, TIME, ROI],
+        ),
+        "sensor_msgs/msg/PointCloud2" => schema(
+            "std_msgs/Header header\nuint32 height\nuint32 width\nPointField[] fields\nbool is_bigendian\nuint32 point_step\nuint32 row_step\nuint8[] data\nbool is_dense\n",
+            &[HEADER, TIME, POINT_FIELD],
         ),
         "geometry_msgs/msg/Twist" => schema("Vector3 linear\nVector3 angular\n", &[VECTOR3]),
         "geometry_msgs/msg/TwistStamped" => schema("std_msgs/Header header\nTwist twist\n", &[HEADER, TIME, TWIST, VECTOR3]),
@@ -430,8 +488,21 @@ mod tests {
     }
 
     #[test]
+    fn a_point_cloud_is_float32_xyz_in_one_byte_sequence() {
+        let c = PointCloud2::xyz(Header { stamp: Time { sec: 0, nanosec: 0 }, frame_id: "plan".into() }, &[(1.0, -2.0, 0.5), (3.0, 4.0, 0.0)]);
+        assert_eq!((c.width, c.row_step, c.data.len()), (2, 24, 24));
+        assert_eq!(&c.data[4..8], &(-2.0f32).to_le_bytes());
+        let b = encode(&c).unwrap();
+        // The data's length (24) right before its bytes, and is_dense (true) last.
+        let at = b.windows(4).position(|w| w == 1.0f32.to_le_bytes()).unwrap();
+        assert_eq!(&b[at - 4..at], &24u32.to_le_bytes());
+        assert_eq!(*b.last().unwrap(), 1);
+        assert!(!PointCloud2::xyz(c.header.clone(), &[(f64::NAN, 0.0, 0.0)]).is_dense);
+    }
+
+    #[test]
     fn every_schema_names_each_dependency_once() {
-        for ty in ["nav_msgs/msg/Path", "nav_msgs/msg/Odometry", "geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/Twist", "geometry_msgs/msg/PoseStamped", "tf2_msgs/msg/TFMessage", "dreamtonav_msgs/msg/DriverStatus", "dreamtonav_msgs/msg/FollowerStatus"] {
+        for ty in ["sensor_msgs/msg/PointCloud2", "nav_msgs/msg/Path", "nav_msgs/msg/Odometry", "geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/Twist", "geometry_msgs/msg/PoseStamped", "tf2_msgs/msg/TFMessage", "dreamtonav_msgs/msg/DriverStatus", "dreamtonav_msgs/msg/FollowerStatus"] {
             let s = schema_text(ty).unwrap();
             let mut names: Vec<&str> = s.lines().filter_map(|l| l.strip_prefix("MSG: ")).collect();
             let n = names.len();

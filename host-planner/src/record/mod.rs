@@ -9,18 +9,21 @@
 //!
 //! | topic | type | what |
 //! |---|---|---|
-//! | `/dreamtonav/scene/compressed` | `sensor_msgs/msg/CompressedImage` | the scene photo (when planning from one), at t = 0 |
+//! | `/dreamtonav/scene/compressed`, `/dreamtonav/scene/camera_info` | `sensor_msgs/msg/CompressedImage`, `CameraInfo` | the scene photo as it was given (PNG or JPEG) and its intrinsics, frame `scene_camera_optical`, at t = 0 (only when planning from one) |
+//! | `/tf_static` | `tf2_msgs/msg/TFMessage` | `plan` → `scene_camera_optical` (the camera of the dream's first frame; with the photo) |
 //! | `/dreamtonav/dream/compressed` | `sensor_msgs/msg/CompressedImage` | every frame of the video, JPEG, at most 640 px wide |
-//! | `/dreamtonav/camera_info` | `sensor_msgs/msg/CameraInfo` | the intrinsics of those frames, once per frame |
+//! | `/dreamtonav/dream/camera_info` | `sensor_msgs/msg/CameraInfo` | the intrinsics of those frames, once per frame |
 //! | `/tf` | `tf2_msgs/msg/TFMessage` | per frame `plan` → `camera_optical` (the camera-motion fit) and `plan` → `base_link` (the smoothed robot pose) |
 //! | `/dreamtonav/robot/measured` | `geometry_msgs/msg/PointStamped` | the raw ground measurement of each frame that has one |
-//! | `/dreamtonav/trajectory` | `nav_msgs/msg/Path` | the smoothed trajectory, once at the end |
-//! | `/dreamtonav/plan` | `nav_msgs/msg/Path` | the plan (start and waypoints as sent), once at the end |
+//! | `/dreamtonav/trajectory` | `nav_msgs/msg/Path` | the smoothed trajectory, once, stamped at the start (a viewer shows it from the first frame) |
+//! | `/dreamtonav/plan` | `nav_msgs/msg/Path` | the plan (start and waypoints as sent), once, stamped at the start |
+//! | `/dreamtonav/trajectory/points`, `/dreamtonav/plan/points` | `sensor_msgs/msg/PointCloud2` | the same points as clouds (x, y, z `float32`), for viewers that draw no `nav_msgs/Path` (Rerun's MCAP importer) |
 //! | `/dreamtonav/detections` | `foxglove.ImageAnnotations` (JSON) | the robot's box in each frame, on the dream images |
 //!
 //! Frames: `plan` is the plan frame (README, "Frames and units": the ground under the first
 //! camera, x forward, y left, z up — a REP-103 frame), `camera_optical` the camera in the
-//! OpenCV/ROS optical convention (x right, y down, z forward), `base_link` the robot's body-box
+//! OpenCV/ROS optical convention (x right, y down, z forward; `scene_camera_optical` the same for
+//! the photo), `base_link` the robot's body-box
 //! centre on the ground. Chunked and indexed (the `mcap` crate's defaults, uncompressed: the
 //! images are JPEG already), with a summary written at the end.
 
@@ -105,6 +108,7 @@ pub enum RecordError {
 
 const PLAN_FRAME: &str = "plan";
 const CAMERA_FRAME: &str = "camera_optical";
+const SCENE_FRAME: &str = "scene_camera_optical";
 const ROBOT_FRAME: &str = "base_link";
 
 struct Out {
@@ -153,6 +157,25 @@ fn transform(parent_from_child: &Isometry3<f64>, ns: u64, parent: &str, child: &
         header: header(ns, parent),
         child_frame_id: child.to_string(),
         transform: Transform { translation: Vector3 { x: t.x, y: t.y, z: t.z }, rotation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } },
+    }
+}
+
+/// The camera info of `camera`'s images stored at `width` × `height` px (its intrinsics scaled).
+fn camera_info(camera: &Camera, width: u32, height: u32, ns: u64, frame: &str) -> CameraInfo {
+    let (sx, sy) = (f64::from(width) / f64::from(camera.width_px.max(1)), f64::from(height) / f64::from(camera.height_px.max(1)));
+    let (fx, fy, cx, cy) = (camera.fx * sx, camera.fy * sy, camera.cx * sx, camera.cy * sy);
+    CameraInfo {
+        header: header(ns, frame),
+        height,
+        width,
+        distortion_model: "plumb_bob".into(),
+        d: vec![0.0; 5],
+        k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        binning_x: 0,
+        binning_y: 0,
+        roi: RegionOfInterest::default(),
     }
 }
 
@@ -231,14 +254,20 @@ impl<'a> Recorder<'a> {
         let file = std::fs::File::create(path).map_err(|e| RecordError::Io { path: path.to_path_buf(), message: e.to_string() })?;
         let w = mcap::WriteOptions::new().compression(None).profile("ros2").create(BufWriter::new(file)).map_err(|e| RecordError::Io { path: path.to_path_buf(), message: e.to_string() })?;
         let mut out = Out { w, path: path.to_path_buf(), channels: BTreeMap::new(), sequence: 0, messages: 0 };
-        let topics: [(&'static str, &str); 7] = [
-            ("/dreamtonav/scene/compressed", "sensor_msgs/msg/CompressedImage"),
+        if run.scene_image.is_some() {
+            out.ros2("/dreamtonav/scene/compressed", "sensor_msgs/msg/CompressedImage")?;
+            out.ros2("/dreamtonav/scene/camera_info", "sensor_msgs/msg/CameraInfo")?;
+            out.ros2("/tf_static", "tf2_msgs/msg/TFMessage")?;
+        }
+        let topics: [(&'static str, &str); 8] = [
             ("/dreamtonav/dream/compressed", "sensor_msgs/msg/CompressedImage"),
-            ("/dreamtonav/camera_info", "sensor_msgs/msg/CameraInfo"),
+            ("/dreamtonav/dream/camera_info", "sensor_msgs/msg/CameraInfo"),
             ("/tf", "tf2_msgs/msg/TFMessage"),
             ("/dreamtonav/robot/measured", "geometry_msgs/msg/PointStamped"),
             ("/dreamtonav/trajectory", "nav_msgs/msg/Path"),
             ("/dreamtonav/plan", "nav_msgs/msg/Path"),
+            ("/dreamtonav/trajectory/points", "sensor_msgs/msg/PointCloud2"),
+            ("/dreamtonav/plan/points", "sensor_msgs/msg/PointCloud2"),
         ];
         for (topic, ty) in topics {
             out.ros2(topic, ty)?;
@@ -249,7 +278,19 @@ impl<'a> Recorder<'a> {
         if let Some(scene) = run.scene_image {
             let bytes = std::fs::read(scene).map_err(|e| RecordError::Io { path: scene.to_path_buf(), message: e.to_string() })?;
             let format = if bytes.starts_with(&[0x89, b'P', b'N', b'G']) { "png" } else { "jpeg" };
-            let msg = CompressedImage { header: header(t0, CAMERA_FRAME), format: format.into(), data: bytes };
+            // The photo at its own size, in a camera frame of its own (the camera of the dream's
+            // first frame, which the plan frame is defined by), with its own intrinsics: a
+            // viewer then draws it apart from the smaller dream frames instead of mixing two
+            // image sizes under one camera.
+            let (pw, ph) = image::ImageReader::new(std::io::Cursor::new(&bytes))
+                .with_guessed_format()
+                .ok()
+                .and_then(|r| r.into_dimensions().ok())
+                .unwrap_or((run.camera.width_px, run.camera.height_px));
+            let plan_from_scene = run.frames.first().map_or_else(Isometry3::identity, |f| f.camera_from_plan.inverse());
+            out.write("/tf_static", t0, &ros2::encode(&TfMessage { transforms: vec![transform(&plan_from_scene, t0, PLAN_FRAME, SCENE_FRAME)] })?)?;
+            out.write("/dreamtonav/scene/camera_info", t0, &ros2::encode(&camera_info(run.camera, pw, ph, t0, SCENE_FRAME))?)?;
+            let msg = CompressedImage { header: header(t0, SCENE_FRAME), format: format.into(), data: bytes };
             out.write("/dreamtonav/scene/compressed", t0, &ros2::encode(&msg)?)?;
         }
         // Frames are shrunk by the smallest whole factor that makes them at most
@@ -289,7 +330,7 @@ impl<'a> Recorder<'a> {
         let data = jpeg(&img).map_err(|e| RecordError::Io { path: self.run.video.to_path_buf(), message: format!("frame {i}: {e}") })?;
         self.out.write("/dreamtonav/dream/compressed", ns, &ros2::encode(&CompressedImage { header: header(ns, CAMERA_FRAME), format: "jpeg".into(), data })?)?;
         let info = self.camera_info(ns);
-        self.out.write("/dreamtonav/camera_info", ns, &ros2::encode(&info)?)?;
+        self.out.write("/dreamtonav/dream/camera_info", ns, &ros2::encode(&info)?)?;
         if let Some(b) = rec.bbox_px {
             let scale = 1.0 / f64::from(self.k);
             let p = |u: f64, v: f64| json!({"x": u * scale, "y": v * scale});
@@ -312,21 +353,7 @@ impl<'a> Recorder<'a> {
 
     fn camera_info(&self, ns: u64) -> CameraInfo {
         let c = self.run.camera;
-        let scale = 1.0 / f64::from(self.k);
-        let (fx, fy, cx, cy) = (c.fx * scale, c.fy * scale, c.cx * scale, c.cy * scale);
-        CameraInfo {
-            header: header(ns, CAMERA_FRAME),
-            height: (c.height_px / self.k).max(1),
-            width: (c.width_px / self.k).max(1),
-            distortion_model: "plumb_bob".into(),
-            d: vec![0.0; 5],
-            k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
-            r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
-            binning_x: 0,
-            binning_y: 0,
-            roi: RegionOfInterest::default(),
-        }
+        camera_info(c, (c.width_px / self.k).max(1), (c.height_px / self.k).max(1), ns, CAMERA_FRAME)
     }
 
     /// Writes the poses, measurements, trajectory and plan, and closes the file.
@@ -343,10 +370,15 @@ impl<'a> Recorder<'a> {
                 self.out.write("/dreamtonav/robot/measured", ns, &ros2::encode(&PointStamped { header: header(ns, PLAN_FRAME), point: Point { x: mx, y: my, z: 0.0 } })?)?;
             }
         }
-        let end = run.frames.last().map_or(run.start_unix_ns, |f| self.at(f.t_s));
+        // The paths hold for the whole run: stamped at its start, so that a viewer playing the
+        // recording draws them from the first frame on.
+        let t0 = run.start_unix_ns;
         let smoothed: Vec<(f64, f64, f64)> = run.frames.iter().map(|f| f.robot).collect();
-        self.out.write("/dreamtonav/trajectory", end, &ros2::encode(&path_msg(&smoothed, end))?)?;
-        self.out.write("/dreamtonav/plan", end, &ros2::encode(&path_msg(run.plan, end))?)?;
+        self.out.write("/dreamtonav/trajectory", t0, &ros2::encode(&path_msg(&smoothed, t0))?)?;
+        self.out.write("/dreamtonav/plan", t0, &ros2::encode(&path_msg(run.plan, t0))?)?;
+        let cloud = |points: &[(f64, f64, f64)]| ros2::PointCloud2::xyz(header(t0, PLAN_FRAME), &points.iter().map(|&(x, y, _)| (x, y, 0.0)).collect::<Vec<_>>());
+        self.out.write("/dreamtonav/trajectory/points", t0, &ros2::encode(&cloud(&smoothed))?)?;
+        self.out.write("/dreamtonav/plan/points", t0, &ros2::encode(&cloud(run.plan))?)?;
         let Out { mut w, path, channels, messages, .. } = self.out;
         w.finish().map_err(|e| RecordError::Io { path: path.clone(), message: e.to_string() })?;
         drop(w);
