@@ -64,6 +64,12 @@ fn run_mcap_decodes_with_the_python_readers_and_holds_the_plan() {
     let v = read_back(&py, &out);
     assert_eq!(v["counts"]["/dreamtonav/dream/compressed"], report["video"]["frames"]);
     assert_eq!(v["counts"]["/dreamtonav/scene/compressed"], 1, "the photo: {v}");
+    // The photo's camera info is the camera file's, at the photo's own size.
+    let cfg = hw_config::CameraConfig::load(d.join("camera.toml")).unwrap();
+    let sc: Vec<f64> = v["scene_camera"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert_eq!(v["scene_png_size"], serde_json::json!([cfg.image.width, cfg.image.height]), "{v}");
+    let want = [f64::from(cfg.image.width), f64::from(cfg.image.height), cfg.intrinsics.fx, cfg.intrinsics.fy, cfg.intrinsics.cx, cfg.intrinsics.cy];
+    assert!(sc.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6), "{sc:?} against {want:?}");
     if let Some(py_rerun) = python_common::python_with("rerun") {
         let r = rerun_import(&py_rerun, &out.join("run.mcap"));
         assert!(r["entities"]["/dreamtonav/scene/compressed"].as_array().unwrap().iter().any(|a| a == "EncodedImage"), "{r}");

@@ -9,10 +9,19 @@
 # workspace's release binary. VIDEO, ROBOT and CAMERA (environment) measure another video. Give
 # binaries (e.g. an older build's beside this one) to measure them in the same rounds.
 set -euo pipefail
+ROUNDS=${1:-10}
+[[ $ROUNDS =~ ^[1-9][0-9]*$ ]] || { echo "mcap_cost.sh: ROUNDS must be a whole number > 0, got '$ROUNDS'" >&2; exit 2; }
+shift $(( $# > 0 ? 1 : 0 ))
+# Paths given relative to where the script was started from.
+BINS=()
+for b in "$@"; do BINS+=("$(realpath "$b")"); done
+if [ -n "${VIDEO:-}" ]; then
+  : "${ROBOT:?with VIDEO, set ROBOT (the robot file) too}" "${CAMERA:?with VIDEO, set CAMERA (the camera file) too}"
+  VIDEO=$(realpath "$VIDEO") ROBOT=$(realpath "$ROBOT") CAMERA=$(realpath "$CAMERA")
+fi
+command -v /usr/bin/time > /dev/null || { echo "mcap_cost.sh: needs GNU time (apt-get install time)" >&2; exit 2; }
 cd "$(dirname "$0")/../../.."
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-target}
-ROUNDS=${1:-10}
-shift $(( $# > 0 ? 1 : 0 ))
 WORK=$(mktemp -d)
 trap 'rm -rf "$WORK"' EXIT
 cargo build --release -q -p host-planner --bin dreamtonav
@@ -20,15 +29,14 @@ if [ -z "${VIDEO:-}" ]; then
   S=host-planner/eval/paper/quadruped-course
   "$CARGO_TARGET_DIR/release/dreamtonav" plan --image "$S/scene.png" --robot "$S/robot.toml" --camera "$S/camera.toml" \
     --prompt "$(sed -n 's/^prompt = "\(.*\)"/\1/p' "$S/scenario.toml")" --no-mcap --no-video --out "$WORK/dream" > /dev/null 2> "$WORK/plan.log" || { cat "$WORK/plan.log"; exit 1; }
-  VIDEO=$(find "$WORK/dream" -name 'dream.mp4' | head -1) ROBOT=$S/robot.toml CAMERA=$S/camera.toml
+  VIDEO=$(find "$WORK/dream" -name 'dream.mp4' -print -quit) ROBOT=$S/robot.toml CAMERA=$S/camera.toml
 fi
-BINS=("$@")
 [ ${#BINS[@]} -gt 0 ] || BINS=("$CARGO_TARGET_DIR/release/dreamtonav")
 for r in $(seq 1 "$ROUNDS"); do
   for b in "${!BINS[@]}"; do
     for m in mcap no-mcap; do
       extra=(); [ $m = no-mcap ] && extra=(--no-mcap)
-      /usr/bin/env time -f "$b $m %e %U %S" -a -o "$WORK/times" "${BINS[$b]}" extract --video "$VIDEO" --robot "$ROBOT" \
+      /usr/bin/time -f "$b $m %e %U %S" -a -o "$WORK/times" "${BINS[$b]}" extract --video "$VIDEO" --robot "$ROBOT" \
         --camera "$CAMERA" --out "$WORK/out-$b-$m" "${extra[@]}" --json > /dev/null 2>&1 || { echo "extract failed (${BINS[$b]}, $m)"; exit 1; }
     done
   done

@@ -5,7 +5,8 @@
 
 Prints one JSON object: messages per topic, the schema names, and the largest distance between
 the /dreamtonav/plan Path (and the /dreamtonav/plan/points cloud) and plan.json's start and
-waypoints (m). Exits 1 on any failure (a
+waypoints (m); the scene photo's camera info `[width, height, fx, fy, cx, cy]` and, for a PNG, its
+size. Exits 1 on any failure (a
 schema that does not resolve, a message that does not decode, a missing topic).
 """
 import json
@@ -39,6 +40,7 @@ def main():
     plan_msg = None
     plan_cloud = None
     first_image = None
+    scene_camera = scene_size = None
     with open(mcap_path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
@@ -51,6 +53,10 @@ def main():
                     plan_msg = decoded
                 if channel.topic == "/dreamtonav/plan/points":
                     plan_cloud = cloud_points(decoded)
+                if channel.topic == "/dreamtonav/scene/camera_info":
+                    scene_camera = [decoded.width, decoded.height, decoded.k[0], decoded.k[4], decoded.k[2], decoded.k[5]]
+                if channel.topic == "/dreamtonav/scene/compressed" and bytes(decoded.data[:8]) == b"\x89PNG\r\n\x1a\n":
+                    scene_size = list(struct.unpack(">II", bytes(decoded.data[16:24])))
                 if channel.topic == "/dreamtonav/dream/compressed" and first_image is None:
                     first_image = (decoded.format, bytes(decoded.data[:3]))
             else:
@@ -66,6 +72,7 @@ def main():
         "counts": counts, "schemas": schemas, "missing": missing, "plan_points": [len(want), len(got)],
         "plan_max_error_m": worst, "plan_cloud_points": len(cloud), "plan_cloud_max_error_m": cloud_worst, "first_image": [first_image[0], first_image[1].hex()] if first_image else None,
         "summary_channels": len(summary.channels) if summary else 0,
+        "scene_camera": scene_camera, "scene_png_size": scene_size,
     }
     print(json.dumps(out))
     ok = not missing and len(want) == len(got) == len(cloud) and worst <= 0.001 and cloud_worst <= 0.001 and first_image and first_image[1] == b"\xff\xd8\xff"

@@ -233,6 +233,35 @@ impl Camera {
         }
     }
 
+    /// The camera whose image became this one's by `transform` (the inverse of [`Self::after`]):
+    /// `width_px × height_px` is that image's size.
+    pub fn before(&self, transform: &ResizeCrop, width_px: u32, height_px: u32) -> Self {
+        Self {
+            width_px,
+            height_px,
+            fx: self.fx / transform.scale_x,
+            fy: self.fy / transform.scale_y,
+            cx: (self.cx + 0.5 + f64::from(transform.crop_x_px)) / transform.scale_x - 0.5,
+            cy: (self.cy + 0.5 + f64::from(transform.crop_y_px)) / transform.scale_y - 0.5,
+            distortion: self.distortion,
+        }
+    }
+
+    /// The camera of this camera's image shrunk `k` times by `k × k` block means (pixel centres
+    /// map as `u' = (u + ½)/k − ½`).
+    pub fn shrunk(&self, k: u32) -> Self {
+        let k = f64::from(k.max(1));
+        Self {
+            width_px: (f64::from(self.width_px) / k).floor().max(1.0) as u32,
+            height_px: (f64::from(self.height_px) / k).floor().max(1.0) as u32,
+            fx: self.fx / k,
+            fy: self.fy / k,
+            cx: (self.cx + 0.5) / k - 0.5,
+            cy: (self.cy + 0.5) / k - 0.5,
+            distortion: self.distortion,
+        }
+    }
+
     /// The camera of this camera's image after a video model resized its short side to cover
     /// `target_width × target_height` and centre-cropped it (see
     /// [`ResizeCrop::short_side_center_crop`]).
@@ -393,6 +422,16 @@ mod tests {
             let b = out.project(&p).unwrap();
             assert!((a - b).norm() < 1e-9, "{a} {b}");
         }
+        // And back: the photo's camera from the dream's.
+        let back = out.before(&t, 4032, 3024);
+        assert_eq!((back.width_px, back.height_px), (4032, 3024));
+        for (a, b) in [(back.fx, cam.fx), (back.fy, cam.fy), (back.cx, cam.cx), (back.cy, cam.cy)] {
+            assert!((a - b).abs() < 1e-9, "{back:?}");
+        }
+        // 2 × 2 block means: the pixel centre (u + ½)/2 − ½; a last odd column left out.
+        let half = Camera { width_px: 1281, ..out }.shrunk(2);
+        assert_eq!((half.width_px, half.height_px), (640, 352));
+        assert!((half.fx - out.fx / 2.0).abs() < 1e-12 && (half.cx - ((out.cx + 0.5) / 2.0 - 0.5)).abs() < 1e-12);
         // Portrait input: the width is the covering side.
         let t = ResizeCrop::short_side_center_crop(1080, 1920, 1280, 704).unwrap();
         assert_eq!((t.scale_x, t.crop_y_px), (1280.0 / 1080.0, (2276 - 704) / 2));

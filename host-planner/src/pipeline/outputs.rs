@@ -62,8 +62,19 @@ pub fn write_outputs(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &mut O
     // run.mcap: its pictures from the annotated video's pass over the frames where there is one
     // (no third decode), else from a decode of its own.
     let data = req.record_mcap.then(|| record_data(req, seen, found, routed));
-    let scene_image = req.dreamed.as_ref().map(|d| d.scene_image.clone());
-    let run = data.as_ref().map(|d| RunRecord { video: req.video, camera: &inputs.camera, scene_image: scene_image.as_deref(), frames: &d.frames, plan: &d.plan, start_unix_ns: d.start_unix_ns });
+    // The photo's camera: the dream's undone (the video model resized and cropped the photo).
+    let scene = req.dreamed.as_ref().and_then(|d| {
+        let (w, h) = image::ImageReader::open(&d.scene_image).ok()?.with_guessed_format().ok()?.into_dimensions().ok()?;
+        Some((d.scene_image.clone(), inputs.camera.before(&d.dream.transform, w, h)))
+    });
+    let run = data.as_ref().map(|d| RunRecord {
+        video: req.video,
+        camera: &inputs.camera,
+        scene_image: scene.as_ref().map(|(p, c)| (p.as_path(), *c)),
+        frames: &d.frames,
+        plan: &d.plan,
+        start_unix_ns: d.start_unix_ns,
+    });
     let record_err = |e: crate::record::RecordError| recording_failed(&mcap_path, e.to_string());
     let mut recorder = match &run {
         Some(run) => {
@@ -198,15 +209,17 @@ fn annotate(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &Observed, foun
                     timer.add("mcap", t);
                 }
                 let (out, scale) = if half { (&mut small, 0.5) } else { (&mut frame, 1.0) };
+                // A full-size pixel position on the output frame (block means: (u + ½)·s − ½).
+                let px = |u: f64| (u + 0.5) * scale - 0.5;
                 let t = timer.start();
                 let mut c = Canvas { width: out.width, height: out.height, data: &mut out.data };
                 if let Some(o) = found.observations.get(k)
                     && let Some(b) = o.bbox
                 {
                     let col = if o.source == BoxSource::Detected { [40, 220, 60] } else { [250, 220, 0] };
-                    c.rect(scale * b.u_min_px, scale * b.v_min_px, scale * b.u_max_px, scale * b.v_max_px, (2.0 * scale).max(1.0), col);
+                    c.rect(px(b.u_min_px), px(b.v_min_px), px(b.u_max_px), px(b.v_max_px), (2.0 * scale).max(1.0), col);
                 }
-                let at = |x: f64, y: f64| pixel_in_frame(&inputs.camera, &seen.poses[k], x, y).map(|(u, v)| (scale * u, scale * v));
+                let at = |x: f64, y: f64| pixel_in_frame(&inputs.camera, &seen.poses[k], x, y).map(|(u, v)| (px(u), px(v)));
                 let so_far: Vec<(f64, f64)> = traj_xy[..=k].iter().filter_map(|&(x, y)| at(x, y)).collect();
                 c.polyline(&so_far, 3.0 * scale, [40, 120, 255]);
                 if let Some((u, v)) = at(traj_xy[k].0, traj_xy[k].1) {

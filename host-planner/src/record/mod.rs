@@ -67,8 +67,9 @@ pub struct RunRecord<'a> {
     pub video: &'a Path,
     /// The camera of its frames.
     pub camera: &'a Camera,
-    /// The scene photo, when planning from one.
-    pub scene_image: Option<&'a Path>,
+    /// The scene photo, when planning from one, and the camera that took it (the camera file's;
+    /// the dream's camera is this one after the video model's resize and crop).
+    pub scene_image: Option<(&'a Path, Camera)>,
     /// Per frame, in order.
     pub frames: &'a [FrameRecord],
     /// The plan's start and waypoints, m (plan frame), with headings, rad.
@@ -160,16 +161,15 @@ fn transform(parent_from_child: &Isometry3<f64>, ns: u64, parent: &str, child: &
     }
 }
 
-/// The camera info of `camera`'s images stored at `width` × `height` px (its intrinsics scaled).
-fn camera_info(camera: &Camera, width: u32, height: u32, ns: u64, frame: &str) -> CameraInfo {
-    let (sx, sy) = (f64::from(width) / f64::from(camera.width_px.max(1)), f64::from(height) / f64::from(camera.height_px.max(1)));
-    let (fx, fy, cx, cy) = (camera.fx * sx, camera.fy * sy, camera.cx * sx, camera.cy * sy);
+/// The camera info of `camera`'s images (its size, intrinsics and distortion).
+fn camera_info(camera: &Camera, ns: u64, frame: &str) -> CameraInfo {
+    let (fx, fy, cx, cy) = (camera.fx, camera.fy, camera.cx, camera.cy);
     CameraInfo {
         header: header(ns, frame),
-        height,
-        width,
+        height: camera.height_px,
+        width: camera.width_px,
         distortion_model: "plumb_bob".into(),
-        d: vec![0.0; 5],
+        d: camera.distortion.to_array().to_vec(),
         k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
         r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
         p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
@@ -275,21 +275,20 @@ impl<'a> Recorder<'a> {
         let annotations_schema = json!({"type": "object", "title": "foxglove.ImageAnnotations", "properties": {"circles": {"type": "array"}, "points": {"type": "array"}, "texts": {"type": "array"}}});
         out.channel("/dreamtonav/detections", "foxglove.ImageAnnotations", "jsonschema", &annotations_schema.to_string(), "json")?;
         let t0 = run.start_unix_ns;
-        if let Some(scene) = run.scene_image {
+        if let Some((scene, scene_camera)) = run.scene_image {
             let bytes = std::fs::read(scene).map_err(|e| RecordError::Io { path: scene.to_path_buf(), message: e.to_string() })?;
-            let format = if bytes.starts_with(&[0x89, b'P', b'N', b'G']) { "png" } else { "jpeg" };
-            // The photo at its own size, in a camera frame of its own (the camera of the dream's
-            // first frame, which the plan frame is defined by), with its own intrinsics: a
-            // viewer then draws it apart from the smaller dream frames instead of mixing two
-            // image sizes under one camera.
-            let (pw, ph) = image::ImageReader::new(std::io::Cursor::new(&bytes))
-                .with_guessed_format()
-                .ok()
-                .and_then(|r| r.into_dimensions().ok())
-                .unwrap_or((run.camera.width_px, run.camera.height_px));
+            let format = match image::guess_format(&bytes) {
+                Ok(image::ImageFormat::Png) => "png",
+                Ok(image::ImageFormat::WebP) => "webp",
+                _ => "jpeg",
+            };
+            // The photo as given, in a camera frame of its own (the camera of the dream's first
+            // frame, which the plan frame is defined by) with its own intrinsics: a viewer then
+            // draws it apart from the smaller dream frames instead of mixing two image sizes
+            // under one camera.
             let plan_from_scene = run.frames.first().map_or_else(Isometry3::identity, |f| f.camera_from_plan.inverse());
             out.write("/tf_static", t0, &ros2::encode(&TfMessage { transforms: vec![transform(&plan_from_scene, t0, PLAN_FRAME, SCENE_FRAME)] })?)?;
-            out.write("/dreamtonav/scene/camera_info", t0, &ros2::encode(&camera_info(run.camera, pw, ph, t0, SCENE_FRAME))?)?;
+            out.write("/dreamtonav/scene/camera_info", t0, &ros2::encode(&camera_info(&scene_camera, t0, SCENE_FRAME))?)?;
             let msg = CompressedImage { header: header(t0, SCENE_FRAME), format: format.into(), data: bytes };
             out.write("/dreamtonav/scene/compressed", t0, &ros2::encode(&msg)?)?;
         }
@@ -352,8 +351,7 @@ impl<'a> Recorder<'a> {
     }
 
     fn camera_info(&self, ns: u64) -> CameraInfo {
-        let c = self.run.camera;
-        camera_info(c, (c.width_px / self.k).max(1), (c.height_px / self.k).max(1), ns, CAMERA_FRAME)
+        camera_info(&self.run.camera.shrunk(self.k), ns, CAMERA_FRAME)
     }
 
     /// Writes the poses, measurements, trajectory and plan, and closes the file.
