@@ -62,15 +62,11 @@ pub fn write_outputs(req: &mut ExtractRequest<'_>, inputs: &Inputs, seen: &mut O
     // run.mcap: its pictures from the annotated video's pass over the frames where there is one
     // (no third decode), else from a decode of its own.
     let data = req.record_mcap.then(|| record_data(req, seen, found, routed));
-    // The photo's camera: the dream's undone (the video model resized and cropped the photo).
-    let scene = req.dreamed.as_ref().and_then(|d| {
-        let (w, h) = image::ImageReader::open(&d.scene_image).ok()?.with_guessed_format().ok()?.into_dimensions().ok()?;
-        Some((d.scene_image.clone(), inputs.camera.before(&d.dream.transform, w, h)))
-    });
+    let scene = req.dreamed.as_ref().map(|d| (d.scene_image.clone(), d.dream.transform));
     let run = data.as_ref().map(|d| RunRecord {
         video: req.video,
         camera: &inputs.camera,
-        scene_image: scene.as_ref().map(|(p, c)| (p.as_path(), *c)),
+        scene_image: scene.as_ref().map(|(p, t)| (p.as_path(), *t)),
         frames: &d.frames,
         plan: &d.plan,
         start_unix_ns: d.start_unix_ns,

@@ -38,7 +38,7 @@ use mcap::records::MessageHeader;
 use nalgebra::{Isometry3, UnitQuaternion};
 use serde_json::json;
 
-use crate::geometry::camera::Camera;
+use crate::geometry::camera::{Camera, ResizeCrop};
 use ros2::{CameraInfo, CompressedImage, Header, Point, PointStamped, Pose, PoseStamped, Quaternion, RegionOfInterest, TfMessage, Time, Transform, TransformStamped, Vector3};
 
 /// The widest dream frame stored, px (wider ones are scaled down; the camera info says so).
@@ -67,9 +67,9 @@ pub struct RunRecord<'a> {
     pub video: &'a Path,
     /// The camera of its frames.
     pub camera: &'a Camera,
-    /// The scene photo, when planning from one, and the camera that took it (the camera file's;
-    /// the dream's camera is this one after the video model's resize and crop).
-    pub scene_image: Option<(&'a Path, Camera)>,
+    /// The scene photo, when planning from one, and the resize and crop that made the dream's
+    /// frames of it (the photo's camera is [`Self::camera`] with it undone).
+    pub scene_image: Option<(&'a Path, ResizeCrop)>,
     /// Per frame, in order.
     pub frames: &'a [FrameRecord],
     /// The plan's start and waypoints, m (plan frame), with headings, rad.
@@ -275,13 +275,11 @@ impl<'a> Recorder<'a> {
         let annotations_schema = json!({"type": "object", "title": "foxglove.ImageAnnotations", "properties": {"circles": {"type": "array"}, "points": {"type": "array"}, "texts": {"type": "array"}}});
         out.channel("/dreamtonav/detections", "foxglove.ImageAnnotations", "jsonschema", &annotations_schema.to_string(), "json")?;
         let t0 = run.start_unix_ns;
-        if let Some((scene, scene_camera)) = run.scene_image {
+        if let Some((scene, resize)) = run.scene_image {
             let bytes = std::fs::read(scene).map_err(|e| RecordError::Io { path: scene.to_path_buf(), message: e.to_string() })?;
-            let format = match image::guess_format(&bytes) {
-                Ok(image::ImageFormat::Png) => "png",
-                Ok(image::ImageFormat::WebP) => "webp",
-                _ => "jpeg",
-            };
+            let photo = crate::backend::image::read_header(&bytes).map_err(|e| RecordError::Io { path: scene.to_path_buf(), message: e.to_string() })?;
+            let format = if photo.extension == "jpg" { "jpeg" } else { photo.extension };
+            let scene_camera = run.camera.before(&resize, photo.width, photo.height);
             // The photo as given, in a camera frame of its own (the camera of the dream's first
             // frame, which the plan frame is defined by) with its own intrinsics: a viewer then
             // draws it apart from the smaller dream frames instead of mixing two image sizes
